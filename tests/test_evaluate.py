@@ -325,7 +325,7 @@ def test_csv_fallback_without_pyarrow(monkeypatch, tmp_path, capsys):
 def test_without_exact_the_summary_says_so(monkeypatch, tmp_path):
     monkeypatch.setattr(Avoider, "METHODS", ("paper",))
     res = ev.evaluate(1, 4, out_dir=tmp_path, n_samples=12, poles=(), plots=False)
-    assert res.methods == ("none", "paper", "oracle") and not res.exact_available
+    assert res.methods == ("none", "paper", "hindsight", "oracle") and not res.exact_available
     assert "`exact` was not available" in (tmp_path / "summary.md").read_text()
 
 

@@ -48,6 +48,8 @@ def _conditioning(q: np.ndarray) -> np.ndarray:
     sines = np.abs(np.sin(q[..., [1, 3, 5]])).min(axis=-1)
     wrist = ROBOT.key_points(q)[..., 2, :2]
     return np.minimum(sines, np.hypot(wrist[..., 0], wrist[..., 1]))
+
+
 GEOM = ROBOT.geometry
 
 

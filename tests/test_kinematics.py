@@ -469,8 +469,6 @@ def test_free_joints_are_zero_at_singularities(robot):
         assert qs[free] == 0.0, f"scalar: joint {free + 1} = {qs[free]}"
 
 
-
-
 def test_scalar_and_vectorized_agree_at_wrist_singularity(robot):
     q = np.array([0.3, 0.5, 0.2, -1.0, 0.4, 0.0, 0.1])
     pose = robot.fk(q)
@@ -478,8 +476,6 @@ def test_scalar_and_vectorized_agree_at_wrist_singularity(robot):
     qv, _ = kin.ik_vectorized(robot.geometry, pose[None], np.array([a]), np.array([c]))
     qs, _ = kin.ik_scalar(robot.geometry, pose.tolist(), a, c)
     assert np.abs(wrap(np.array(qs) - qv[0])).max() <= EXACT
-
-
 
 
 def test_mixed_batch_reports_per_item_and_never_raises(robot):

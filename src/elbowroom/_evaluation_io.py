@@ -199,6 +199,21 @@ def targets(results: list[dict], summary: list[dict], methods) -> list[dict]:
                        "(informational)", None))  # fmt: skip
     v = sum(row["above_oracle"] or 0 for row in summary)
     out.append(_target("samples above the oracle bound, all methods", v, "== 0", v == 0))
+    if "hindsight" in by:
+        # What the joint speed limits allow at all (informational): hindsight is the
+        # best speed-admissible path knowing the future (elbowroom.oracles).
+        sh = by["hindsight"]["share_negative"]
+        out.append(_target("hindsight (best speed-admissible path) share negative, %",
+                           100.0 * sh, "(informational)", None))  # fmt: skip
+        out.append(_target("|hindsight - oracle| share negative, percentage points",
+                           100.0 * abs(sh - so), "(informational)", None))  # fmt: skip
+        out.append(_target("|exact - hindsight| share negative, percentage points",
+                           100.0 * abs(se - sh), "(informational)", None))  # fmt: skip
+        fewest = [r.get("hindsight_protected_bad") for r in results]
+        if None not in fewest:
+            out.append(_target(
+                "fewest samples below -1 mm where oracle >= 50 mm, any speed-admissible path",
+                int(sum(fewest)), "(informational)", None))  # fmt: skip
     return out
 
 
@@ -332,7 +347,7 @@ def write_summary(out: Path, summary, target_rows, results, methods, fmt, seed, 
 # --------------------------------------------------------------------------- plots
 
 
-_COLOURS = {"none": "C0", "paper": "C1", "exact": "C2", "oracle": "C3"}
+_COLOURS = {"none": "C0", "paper": "C1", "exact": "C2", "oracle": "C3", "hindsight": "C4"}
 
 
 def write_plots(out: Path, results: list[dict], methods) -> list[Path]:
@@ -371,7 +386,7 @@ def write_plots(out: Path, results: list[dict], methods) -> list[Path]:
             ax.annotate(f"p={row['pole_per_s']:g}", (xi, yi), textcoords="offset points",
                         xytext=(4, 4), fontsize=8)  # fmt: skip
         summ = {row["method"]: row for row in summarize(results, methods)}
-        for m, style in (("exact", "s"), ("oracle", "^")):
+        for m, style in (("exact", "s"), ("hindsight", "D"), ("oracle", "^")):
             if m in summ:
                 y.append(100.0 * summ[m]["share_negative"])
                 ax.plot([max(summ[m]["median_peak_d2alpha_rad_s2"], 1e-9)], [y[-1]], style,

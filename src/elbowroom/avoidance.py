@@ -389,6 +389,10 @@ SINGULARITY_MARGIN = 0.1
 #: The exact method keeps this margin (m) beyond the safety volume where it can, and
 #: falls back to the volume itself where it cannot.
 REQUIRED_MARGIN = 0.03
+#: Speed guard: when holding the arm angle is already too fast for the new pose, arm
+#: angles within +-SPEED_SEARCH rad (SPEED_SEARCH_POINTS each side) are tried.
+SPEED_SEARCH = 0.05
+SPEED_SEARCH_POINTS = 20
 DT_JITTER = 0.5  # relative deviation of the step interval that is flagged
 
 
@@ -483,8 +487,11 @@ class Avoider:
       nominal ``dt``; an interval off by more than 50 % is flagged ``"dt_jitter"``.
     - Joint speeds: with ``speed_guard`` the arm-angle step is shortened (and the
       filter state set to the shortened value) so that every joint stays within
-      its speed limit, flagged ``"speed_limited"``; speed demanded by the target
-      pose itself cannot be removed by the arm angle and is reported the same way.
+      its speed limit, flagged ``"speed_limited"``. Where holding the arm angle is
+      already too fast for the new pose (near a shoulder or wrist singularity),
+      the nearest arm angle within 0.05 rad that is within the limits is taken;
+      speed demanded by the target pose at every such angle cannot be removed by
+      the arm angle and is reported the same way.
 
     Examples
     --------
@@ -1026,25 +1033,70 @@ class Avoider:
 
         if excess(q) <= 1.0:
             return alpha_f, q, status, False
-        lo, hi = 0.0, 1.0  # fraction of the step from alpha_prev
-        q_lo, _ = _k.ik_scalar(self.robot.geometry, rows, alpha_prev, self.config)
+        geom, cfg = self.robot.geometry, self.config
+        anchor = alpha_prev
+        q_lo, _ = _k.ik_scalar(geom, rows, anchor, cfg)
         if excess(q_lo) > 1.0:
-            # The target pose alone asks for too much speed: nothing the arm angle can do.
-            return alpha_f, q, status, True
+            # Holding the arm angle is too fast for the new pose (near a shoulder or
+            # wrist singularity a small change of alpha turns q1/q3 or q5/q7 quickly):
+            # the admissible arm angle nearest the requested one within
+            # SPEED_SEARCH, if any. If none, the pose itself asks for the speed.
+            anchor = self._speed_anchor(rows, alpha_prev, alpha_f, excess)
+            if anchor is None:
+                return alpha_f, q, status, True
+        lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
         for _ in range(30):  # 2^-30 of the step: far below any joint resolution
             mid = 0.5 * (lo + hi)
-            qm, _ = _k.ik_scalar(
-                self.robot.geometry, rows, alpha_prev + mid * (alpha_f - alpha_prev), self.config
-            )
+            qm, _ = _k.ik_scalar(geom, rows, anchor + mid * (alpha_f - anchor), cfg)
             if excess(qm) <= 1.0:
                 lo = mid
             else:
                 hi = mid
-        alpha_lim = alpha_prev + lo * (alpha_f - alpha_prev)
+        alpha_lim = anchor + lo * (alpha_f - anchor)
         x1, x2, _, y2 = self.filter.state
         self.filter.reset(inputs=(x1, x2), outputs=(alpha_lim, y2))
         q_lim, st_lim = _k.ik_scalar(self.robot.geometry, rows, alpha_lim, self.config)
         return alpha_lim, self._continuous(np.asarray(q_lim)), st_lim, True
+
+    def _speed_anchor(self, rows, alpha_prev, alpha_f, excess):
+        """An arm angle near ``alpha_prev`` at which the new pose is within the speed
+        limits (the one nearest ``alpha_f``), or None.
+
+        A scan of SPEED_SEARCH_POINTS angles each side, then, if none is admissible,
+        a golden-section refinement around the scan's least excess: near a shoulder
+        singularity the admissible window is a few mrad wide.
+        """
+        geom, cfg = self.robot.geometry, self.config
+
+        def score(a):
+            qa, st = _k.ik_scalar(geom, rows, a, cfg)
+            return math.inf if st == _k.IKStatus.UNREACHABLE else excess(qa)
+
+        h = SPEED_SEARCH / SPEED_SEARCH_POINTS
+        cands = [alpha_prev + h * k for k in range(-SPEED_SEARCH_POINTS, SPEED_SEARCH_POINTS + 1)]
+        scores = [score(a) for a in cands]
+        ok = [a for a, e in zip(cands, scores, strict=True) if e <= 1.0]
+        if ok:
+            return min(ok, key=lambda a: abs(a - alpha_f))
+        i = min(range(len(cands)), key=scores.__getitem__)
+        lo, hi = cands[i] - h, cands[i] + h
+        g = 0.5 * (math.sqrt(5.0) - 1.0)
+        c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+        fc, fd = score(c), score(d)
+        for _ in range(40):  # (0.618)^40 of 2h: ~1e-10 rad
+            if fc <= 1.0:
+                return c
+            if fd <= 1.0:
+                return d
+            if fc < fd:
+                hi, d, fd = d, c, fc
+                c = hi - g * (hi - lo)
+                fc = score(c)
+            else:
+                lo, c, fc = c, d, fd
+                d = lo + g * (hi - lo)
+                fd = score(d)
+        return None
 
     def _margins(self, q, segs) -> tuple[float, float]:
         """Smallest segment margin and clearance of ``segs`` at the joints ``q`` (7,), m."""

@@ -1,4 +1,4 @@
-r"""Evaluation over many randomized scenarios: no avoidance, the paper's method, exact, oracle.
+r"""Evaluation over many randomized scenarios: none, paper, exact, hindsight, oracle.
 
 :func:`evaluate` draws ``n_scenarios`` scenarios
 (:func:`~elbowroom.randomized.random_scenario`, scenario ``i`` from
@@ -17,10 +17,17 @@ Methods
 ``exact``
     :func:`~elbowroom.simulation.run` with ``method="exact"``, run only when
     :class:`~elbowroom.avoidance.Avoider` offers it (:func:`available_methods`).
+``hindsight``
+    The best arm-angle path within the joint speed limits, knowing the whole
+    scenario in advance (:func:`~elbowroom.oracles.hindsight`): what the one
+    degree of redundancy allows a speed-limited robot at all. A second hindsight
+    path, which protects the samples where the oracle keeps 50 mm, gives the
+    fewest such samples below -1 mm any speed-admissible path can have.
 ``oracle``
     Per sample, the arm angle that maximizes the smallest safety margin of all
     obstacle elements subject to the joint limits, ignoring dynamics (see
-    :func:`oracle`). Its margin is the per-sample upper bound for every method.
+    :func:`~elbowroom.oracles.oracle`). Its margin is the per-sample upper bound
+    for every method.
 
 Metrics per method and scenario: share of samples with negative margin, minimum
 and 1st-percentile margin, peak joint speed as a fraction of the limits, peak
@@ -50,12 +57,20 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinematics as _k
 from .avoidance import Avoider
 from .errors import InputError
+from .oracles import (
+    HINDSIGHT_GRID,
+    ORACLE_GRID,
+    MethodResult,
+    _direct,
+    grid_data,
+    hindsight,
+    oracle,
+)
 from .randomized import DEFAULT_DT, DEFAULT_SAMPLES, random_scenario, scenario_seed
 from .scenarios import Scenario
-from .simulation import run, run_batch, tracking_errors
+from .simulation import run, run_batch
 
 __all__ = [
     "METHODS",
@@ -65,6 +80,7 @@ __all__ = [
     "MethodResult",
     "available_methods",
     "evaluate",
+    "hindsight",
     "metrics",
     "oracle",
     "random_scenario",
@@ -72,17 +88,7 @@ __all__ = [
     "run_method",
 ]
 
-METHODS = ("none", "paper", "exact", "oracle")
-#: Arm angles of the oracle's dense search (0.5 deg apart).
-ORACLE_GRID = 720
-#: Points of the oracle's local refinement around its best grid angle (within +-1 cell).
-ORACLE_REFINE = 16
-#: Candidates at the ends of the joint-limit arcs are taken this far inside (rad):
-#: the arcs are closed-form (rounding ~1e-15 rad), IK's within_limits decides.
-LIMIT_NUDGE = 1e-9
-#: Element evaluations (samples x angles x elements) per chunk of the oracle: keeps
-#: the temporaries of the margin kernel in cache (about 3x faster than one big call).
-CHUNK_ELEMENTS = 24_000
+METHODS = ("none", "paper", "exact", "hindsight", "oracle")
 #: Poles of the paper method's clearance-vs-smoothness sweep, 1/s.
 SWEEP_POLES = (0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 #: Margins (m) of the targets: where the oracle keeps >= 50 mm, exact may not go
@@ -99,57 +105,6 @@ def available_methods() -> tuple[str, ...]:
 
 
 # --------------------------------------------------------------------------- methods
-
-
-@dataclass
-class MethodResult:
-    """One method on one scenario, per sample (N samples).
-
-    Attributes
-    ----------
-    method : str
-    alpha : array, shape (N,)
-        Commanded arm angle, rad.
-    q : array, shape (N, 7)
-        Commanded joints, rad.
-    margin : array, shape (N,)
-        Smallest signed safety margin of all obstacle elements at q, m.
-    infeasible : array of bool, shape (N,) or None
-        Samples the method flagged infeasible (None: the method cannot flag).
-    tracking_position, tracking_rotation : array, shape (N,)
-        Flange error against the target pose, m and rad.
-    bound_tol : array, shape (N,) or None
-        Oracle only: grid tolerance of its upper bound, m (:func:`oracle`).
-    runtime_s : float
-    """
-
-    method: str
-    alpha: np.ndarray
-    q: np.ndarray
-    margin: np.ndarray
-    infeasible: np.ndarray | None
-    tracking_position: np.ndarray
-    tracking_rotation: np.ndarray
-    bound_tol: np.ndarray | None = None
-    runtime_s: float = 0.0
-
-
-def _margins(scenario: Scenario, q: np.ndarray) -> np.ndarray:
-    """Smallest safety margin over the obstacle elements at joints q (N, 7) -> (N,)."""
-    pts = _k.key_points(scenario.robot.geometry, q)
-    sm = scenario.safety.segment_margin(pts[:, 0], pts[:, 1], pts[:, 2], scenario.obstacles)
-    return sm.margin.min(axis=-1)
-
-
-def _direct(scenario: Scenario, method: str, alpha: np.ndarray, infeasible, t0, **extra):
-    robot = scenario.robot
-    flange = robot._flange(scenario.poses)
-    q, _ = _k.ik_vectorized(robot.geometry, flange, alpha, np.full(len(alpha), scenario.config))
-    pos, rot = tracking_errors(robot.geometry, q, flange)
-    return MethodResult(
-        method, alpha, q, _margins(scenario, q), infeasible, pos, rot,
-        runtime_s=time.perf_counter() - t0, **extra,
-    )  # fmt: skip
 
 
 def _from_record(method: str, record, t0) -> MethodResult:
@@ -174,152 +129,11 @@ def run_method(scenario: Scenario, method: str) -> MethodResult:
                 f" {Avoider.METHODS})"
             )
         return _from_record("exact", run(scenario, "exact"), t0)
+    if method == "hindsight":
+        return hindsight(scenario)
     if method == "oracle":
         return oracle(scenario)
     raise InputError(f"method: expected one of {METHODS}, got {method!r}")
-
-
-def _score(scenario: Scenario, flange, segs, alpha) -> tuple[np.ndarray, np.ndarray]:
-    """Margin (n, C) and within-limits flag (n, C) at arm angles alpha (n, C)."""
-    robot = scenario.robot
-    q, status = _k.ik_vectorized(
-        robot.geometry, flange[:, None], alpha, np.full(1, scenario.config)
-    )
-    ok = status != _k.IKStatus.UNREACHABLE
-    q = np.where(ok[..., None], q, 0.0)
-    pts = _k.key_points(robot.geometry, q)
-    sm = scenario.safety.segment_margin(
-        pts[..., 0, :], pts[..., 1, :], pts[..., 2, :], segs[:, None]
-    )
-    return sm.margin.min(axis=-1), ok & robot.within_limits(q)
-
-
-def _chunked(scenario: Scenario, alpha: np.ndarray, rows=None):
-    """:func:`_score` over all samples (or the given ``rows``) in cache-sized chunks."""
-    rows = np.arange(scenario.n_steps) if rows is None else rows
-    flange = scenario.robot._flange(scenario.poses)[rows]
-    segs = scenario.obstacles[rows]
-    step = max(1, CHUNK_ELEMENTS // max(1, alpha.shape[1] * segs.shape[1]))
-    margin = np.empty(alpha.shape)
-    valid = np.empty(alpha.shape, dtype=bool)
-    for s in range(0, len(rows), step):
-        sl = slice(s, s + step)
-        margin[sl], valid[sl] = _score(scenario, flange[sl], segs[sl], alpha[sl])
-    return margin, valid
-
-
-def _axis_radius(scenario: Scenario) -> np.ndarray:
-    """Largest distance of an obstacle end point from the shoulder-wrist axis (N,), m."""
-    robot = scenario.robot
-    n = scenario.n_steps
-    flange = robot._flange(scenario.poses)
-    q0, _ = _k.ik_vectorized(
-        robot.geometry, flange, np.full(n, scenario.preferred), np.full(n, scenario.config)
-    )
-    pts = _k.key_points(robot.geometry, q0)
-    ps, pw = pts[:, 0], pts[:, 2]
-    u = (pw - ps) / np.linalg.norm(pw - ps, axis=-1, keepdims=True)
-    rel = scenario.obstacles.reshape(n, -1, 3) - ps[:, None]
-    radial = rel - np.sum(rel * u[:, None], axis=-1, keepdims=True) * u[:, None]
-    return np.linalg.norm(radial, axis=-1).max(axis=-1)
-
-
-def _limit_candidates(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Sample indices and arm angles at the ends and middles of the joint-limit arcs.
-
-    One :func:`~elbowroom.feasible.joint_limit_arcs` call per sample (closed form, a
-    few ms): an arc narrower than the oracle's grid cell between two out-of-limit
-    grid angles is found only this way.
-    """
-    from .feasible import joint_limit_arcs
-
-    rows, alphas = [], []
-    for i, pose in enumerate(scenario.poses):
-        iv = joint_limit_arcs(scenario.robot, pose, scenario.config).intervals
-        if not len(iv):
-            continue
-        nudge = np.minimum(LIMIT_NUDGE, 0.5 * (iv[:, 1] - iv[:, 0]))
-        cand = np.concatenate([iv[:, 0] + nudge, iv[:, 1] - nudge, iv.mean(axis=1)])
-        rows.append(np.full(cand.size, i))
-        alphas.append(cand)
-    if not rows:
-        return np.empty(0, int), np.empty(0)
-    return np.concatenate(rows), np.concatenate(alphas)
-
-
-def oracle(scenario: Scenario, grid: int = ORACLE_GRID) -> MethodResult:
-    r"""Best arm angle per sample by dense search, ignoring dynamics.
-
-    Maximizes :math:`\min_k m_k(\alpha)` (the safety margins of all obstacle
-    elements, :meth:`~elbowroom.safety.SafetyVolume.segment_margin`) over arm
-    angles whose IK solution is within the joint limits. Candidates: ``grid``
-    evenly spaced angles; the ends (:data:`LIMIT_NUDGE` inside) and middles of
-    the exact joint-limit arcs (:func:`~elbowroom.feasible.joint_limit_arcs`);
-    :data:`ORACLE_REFINE` angles within one cell of the best candidate. When no
-    candidate is within limits the best of all is taken and the sample is flagged
-    infeasible, as is every sample whose best margin is negative.
-
-    Upper-bound tolerance. Rotating the arm by :math:`\delta` moves an obstacle
-    element relative to the robot by at most :math:`\rho_{max}|\delta|`
-    (:math:`\rho_{max}`: its largest distance from the shoulder-wrist axis), and
-    the margin is Lipschitz in the obstacle point with
-    :math:`L = \sqrt{1 + ((d_{cmax} - d_{cmin})/\min(d_{se}, d_{ew}))^2}` (the
-    cones' radius slope; :mod:`elbowroom.feasible`). Every in-limit angle is
-    within half a cell, :math:`\pi/\text{grid}`, of an in-limit candidate, so the
-    oracle's margin is at least the margin of any in-limit arm angle minus
-    ``bound_tol`` :math:`= L \rho_{max} \pi / \text{grid}`, except where the
-    margin jumps: where an element crosses a cone's end disc at the shoulder or
-    wrist, the margin is discontinuous (:mod:`elbowroom.feasible`) and the bound
-    may fail by the jump. (An in-limit arc narrower than a cell has its ends and
-    middle among the candidates, so it is covered too.) :func:`metrics` counts
-    the samples above the bound (``above_oracle``).
-
-    Returns
-    -------
-    MethodResult
-        ``method="oracle"``, ``bound_tol`` set.
-    """
-    t0 = time.perf_counter()
-    n = scenario.n_steps
-    cell = 2.0 * math.pi / grid
-    base = np.linspace(-math.pi, math.pi, grid, endpoint=False)
-    alpha = np.broadcast_to(base, (n, grid))
-    margin, valid = _chunked(scenario, alpha)
-    score = np.where(valid, margin, -np.inf)
-    best_alpha = base[np.argmax(score, axis=1)]
-    best = score.max(axis=1)
-    # The exact joint-limit arcs: their ends (nudged inside) and midpoints.
-    rows, lo = _limit_candidates(scenario)
-    if rows.size:
-        m_b, v_b = _chunked(scenario, lo[:, None], rows)
-        s_b = np.where(v_b[:, 0], m_b[:, 0], -np.inf)
-        order = np.lexsort((s_b, rows))  # by row, then score: the row's best is last
-        last = np.r_[rows[order][1:] != rows[order][:-1], True]
-        r_top, a_top, s_top = rows[order][last], lo[order][last], s_b[order][last]
-        upd = s_top > best[r_top]
-        best[r_top[upd]] = s_top[upd]
-        best_alpha[r_top[upd]] = a_top[upd]
-    # Local refinement around the best candidate.
-    offsets = np.linspace(-cell, cell, ORACLE_REFINE)
-    ref = best_alpha[:, None] + offsets
-    m_r, v_r = _chunked(scenario, ref)
-    s_r = np.where(v_r, m_r, -np.inf)
-    j = np.argmax(s_r, axis=1)
-    take = s_r[np.arange(n), j] > best
-    best_alpha = np.where(take, ref[np.arange(n), j], best_alpha)
-    none_valid = ~np.isfinite(np.maximum(best, s_r.max(axis=1)))
-    if none_valid.any():  # nothing within limits: best margin regardless of limits
-        best_alpha[none_valid] = base[np.argmax(margin[none_valid], axis=1)]
-    # Not wrapped to (-pi, pi]: the bisected boundary angles are in limits as they are,
-    # and rounding in a wrap could move them across the limit.
-    res = _direct(scenario, "oracle", best_alpha, None, t0)
-    res.infeasible = none_valid | (res.margin < 0.0)
-    g = scenario.robot.geometry
-    s = scenario.safety
-    lip = math.sqrt(1.0 + ((s.r_max - s.r_min) / min(g[1], g[2])) ** 2)
-    res.bound_tol = lip * _axis_radius(scenario) * (math.pi / grid)
-    res.runtime_s = time.perf_counter() - t0
-    return res
 
 
 # --------------------------------------------------------------------------- metrics
@@ -373,6 +187,37 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
 # --------------------------------------------------------------------------- one scenario
 
 
+def _run_methods(sc: Scenario, methods) -> tuple[dict, int | None]:
+    """Every method on one scenario; the oracle and hindsight share one grid.
+
+    Also returns the fewest samples below :data:`TARGET_EXACT_MARGIN` where the
+    oracle keeps :data:`TARGET_ORACLE_MARGIN` that any joint-speed-admissible path
+    can have (hindsight with those samples protected), or None without both.
+    """
+    both = "oracle" in methods and "hindsight" in methods
+    shared = grid_data(sc, ORACLE_GRID) if both and ORACLE_GRID == 2 * HINDSIGHT_GRID else None
+    results = {}
+    for m in methods:
+        if shared is not None and m in ("oracle", "hindsight"):
+            t0 = time.perf_counter()
+            if m == "oracle":
+                results[m] = oracle(sc, _grid_data=shared)
+            else:
+                results[m] = hindsight(sc, _grid_data=tuple(x[:, ::2] for x in shared))
+            results[m].runtime_s = time.perf_counter() - t0
+        else:
+            results[m] = run_method(sc, m)
+    protected_bad = None
+    if both:
+        orc = results["oracle"].margin
+        sub = None if shared is None else tuple(x[:, ::2] for x in shared)
+        best = hindsight(sc, protect=orc >= TARGET_ORACLE_MARGIN,
+                         protect_below=TARGET_EXACT_MARGIN, _grid_data=sub)  # fmt: skip
+        protected_bad = int(np.count_nonzero(
+            (orc >= TARGET_ORACLE_MARGIN) & (best.margin < TARGET_EXACT_MARGIN)))  # fmt: skip
+    return results, protected_bad
+
+
 def _scenario_info(index: int, sc: Scenario) -> dict:
     return {
         "scenario": index, "name": sc.name, "task": sc.meta["task"]["kind"],
@@ -385,7 +230,7 @@ def _scenario_task(spec: dict) -> dict:
     """Evaluate every method on one scenario (runs in a worker); plain data out."""
     index = spec["index"]
     sc = random_scenario(spec["seed"], spec["n_samples"], spec["dt"])
-    results = {m: run_method(sc, m) for m in spec["methods"]}
+    results, protected_bad = _run_methods(sc, spec["methods"])
     bound = results.get("oracle")
     info = _scenario_info(index, sc)
     rows = [{**info, "method": m, **metrics(sc, r, bound)} for m, r in results.items()]
@@ -410,7 +255,7 @@ def _scenario_task(spec: dict) -> dict:
         "index": index, "rows": rows, "samples": samples, "t": sc.times,
         "oracle_margin": None if bound is None else bound.margin,
         "bound_tol": None if bound is None else bound.bound_tol,
-        "sweep": sweep, "meta": sc.meta,
+        "sweep": sweep, "meta": sc.meta, "hindsight_protected_bad": protected_bad,
         "runtime_s": {**{m: r.runtime_s for m, r in results.items()}, "pole_sweep": sweep_time},
     }  # fmt: skip
 
