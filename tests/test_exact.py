@@ -125,3 +125,48 @@ def test_exact_options_validated():
         exact(arc_tol=0.0)
     with pytest.raises(InputError, match="max_alpha_rate"):
         exact(max_alpha_rate=float("nan"))
+
+
+def _random(index):
+    from elbowroom.randomized import random_scenario
+
+    return random_scenario(np.random.SeedSequence(0).spawn(1000)[index])
+
+
+def _closed_loop(sc, steps=None):
+    av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, "exact", preferred=sc.preferred,
+                 config=sc.config)  # fmt: skip
+    out = []
+    for k in range(sc.n_steps if steps is None else steps):
+        res = av.step(sc.poses[k], sc.obstacles[k])
+        out.append((res, av.filter.state))
+    return out
+
+
+def _speed_fraction(sc, qs):
+    return np.max(np.abs(np.diff(np.asarray(qs), axis=0)) / (sc.robot.max_speed * sc.dt))
+
+
+def test_filter_continues_from_the_commanded_arm_angle():
+    """After a clamp, rate limit or escape the filter's output state is the command
+    (a clamped step once left the filter's unclamped output in its state: it then
+    overshot the arc and chattered). Scenario 10 of the README's evaluation clamps."""
+    steps = _closed_loop(_random(10), 150)
+    assert any("clamped" in r.flags for r, _ in steps)
+    assert any("escaping" in r.flags for r, _ in steps)
+    for k, (res, state) in enumerate(steps):
+        assert state[2] == res.alpha_f, k
+
+
+def test_speed_guard_finds_the_admissible_arm_angle_near_a_shoulder_singularity(monkeypatch):
+    """Scenario 152 of the README's evaluation escapes past q2 = 0.01 rad, where holding
+    alpha turns q1 and q3 at 3x their limits; an arm angle 6 mrad away is admissible."""
+    sc = _random(152)
+    steps = _closed_loop(sc)
+    qs = [r.q for r, _ in steps]
+    assert _speed_fraction(sc, qs) <= 1.0 + SPEED_SLACK
+    assert any("speed_limited" in r.flags for r, _ in steps)
+    # Without the search the same run exceeds the limits: the test can fail.
+    monkeypatch.setattr(Avoider, "_speed_anchor", lambda self, *a: None)
+    qs = [r.q for r, _ in _closed_loop(sc)]
+    assert _speed_fraction(sc, qs) > 1.5

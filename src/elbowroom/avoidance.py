@@ -983,14 +983,12 @@ class Avoider:
             # Outside the feasible set (an obstacle moved onto the elbow): leave it
             # by the shortest way at the largest admissible rate, not at the filter's.
             flags.append("escaping")
-            y = goal
+            y = y_c = goal
         else:
             y = self.filter.step(goal)
             y_c = min(max(y, lower), upper)
             if y_c != y:
                 flags.append("clamped")
-                y = y_c
-        y_c = y
         rate = min(
             self.max_alpha_rate, RATE_FRACTION * alpha_rate_bound(robot, pose, alpha_prev, cfg)
         )
@@ -1004,6 +1002,8 @@ class Avoider:
             flags.append("rate_limited")
         alpha_f = alpha_prev + step
         if escaping or alpha_f != y:
+            # The command is not the filter's own output (escape, clamp, rate or
+            # acceleration limit): the filter continues from what was commanded.
             self.filter.reset(inputs=(goal, x1), outputs=(alpha_f, alpha_prev))
         avoiding = usable and not arcs.contains(self.preferred)
         return goal, alpha_f, feasible, avoiding, offending, alternatives
@@ -1043,6 +1043,12 @@ class Avoider:
             # SPEED_SEARCH, if any. If none, the pose itself asks for the speed.
             anchor = self._speed_anchor(rows, alpha_prev, alpha_f, excess)
             if anchor is None:
+                # The pose itself asks for the speed: do not add to it by moving alpha.
+                if excess(q_lo) < excess(q):
+                    x1, x2, _, y2 = self.filter.state
+                    self.filter.reset(inputs=(x1, x2), outputs=(alpha_prev, y2))
+                    st = _k.ik_scalar(geom, rows, alpha_prev, cfg)[1]
+                    return alpha_prev, self._continuous(np.asarray(q_lo)), st, True
                 return alpha_f, q, status, True
         lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
         for _ in range(30):  # 2^-30 of the step: far below any joint resolution
