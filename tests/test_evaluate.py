@@ -13,6 +13,7 @@ import pytest
 from elbowroom import _evaluation_io as io
 from elbowroom import evaluate as ev
 from elbowroom import kinematics as _k
+from elbowroom import oracles
 from elbowroom.avoidance import Avoider
 from elbowroom.cli import main as cli_main
 from elbowroom.errors import InputError
@@ -149,7 +150,7 @@ def test_oracle_is_an_upper_bound_at_random_arm_angles():
     orc = ev.oracle(sc)
     rng = np.random.default_rng(0)
     alpha = rng.uniform(-math.pi, math.pi, size=(sc.n_steps, 300))
-    margin, valid = ev._chunked(sc, alpha)
+    margin, valid = oracles._chunked(sc, alpha)
     best_random = np.where(valid, margin, -np.inf).max(axis=1)
     assert np.all(best_random <= orc.margin + orc.bound_tol + BOUND_ROUNDING)
     assert np.all(orc.bound_tol > 0) and np.all(orc.bound_tol < 0.01)

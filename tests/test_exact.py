@@ -133,14 +133,18 @@ def _random(index):
     return random_scenario(np.random.SeedSequence(0).spawn(1000)[index])
 
 
-def _closed_loop(sc, steps=None):
+def _closed_loop(sc, steps=None, **options):
     av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, "exact", preferred=sc.preferred,
-                 config=sc.config)  # fmt: skip
+                 config=sc.config, **options)  # fmt: skip
     out = []
     for k in range(sc.n_steps if steps is None else steps):
         res = av.step(sc.poses[k], sc.obstacles[k])
         out.append((res, av.filter.state))
     return out
+
+
+def _shortest_escape(self, pose, arcs, alpha_prev, offset, start):
+    return offset, start, -np.inf, np.inf
 
 
 def _speed_fraction(sc, qs):
@@ -158,15 +162,50 @@ def test_filter_continues_from_the_commanded_arm_angle():
         assert state[2] == res.alpha_f, k
 
 
-def test_speed_guard_finds_the_admissible_arm_angle_near_a_shoulder_singularity(monkeypatch):
-    """Scenario 152 of the README's evaluation escapes past q2 = 0.01 rad, where holding
-    alpha turns q1 and q3 at 3x their limits; an arm angle 6 mrad away is admissible."""
-    sc = _random(152)
-    steps = _closed_loop(sc)
-    qs = [r.q for r, _ in steps]
+def test_escape_keeps_out_of_the_singular_bands(monkeypatch):
+    """Scenario 11 of the README's evaluation (with a 50 mm buffer): the shortest way
+    out crosses the wrist's singular band (q6 -> 0), where q5 and q7 then turn at 7.5x
+    their limits; the band rule takes the other way or stops at the band's edge."""
+    sc = _random(11)
+    qs = [r.q for r, _ in _closed_loop(sc, required_margin=0.05)]
     assert _speed_fraction(sc, qs) <= 1.0 + SPEED_SLACK
+    monkeypatch.setattr(Avoider, "_escape_way", _shortest_escape)
+    qs = [r.q for r, _ in _closed_loop(sc, required_margin=0.05)]
+    assert _speed_fraction(sc, qs) > 5.0
+
+
+def test_speed_guard_finds_the_admissible_arm_angle_near_a_singularity(monkeypatch):
+    """Scenario 19 of the README's evaluation, escaping by the shortest way, passes close
+    to a singularity where holding alpha is already too fast for the next pose; an arm
+    angle a few mrad away is admissible, and the guard (the line of defence behind the
+    escape's band rule) takes it."""
+    monkeypatch.setattr(Avoider, "_escape_way", _shortest_escape)
+    sc = _random(19)
+    steps = _closed_loop(sc)
+    assert _speed_fraction(sc, [r.q for r, _ in steps]) <= 1.0 + SPEED_SLACK
     assert any("speed_limited" in r.flags for r, _ in steps)
     # Without the search the same run exceeds the limits: the test can fail.
     monkeypatch.setattr(Avoider, "_speed_anchor", lambda self, *a: None)
     qs = [r.q for r, _ in _closed_loop(sc)]
-    assert _speed_fraction(sc, qs) > 1.5
+    assert _speed_fraction(sc, qs) > 1.1
+
+
+def test_return_pole_slows_the_way_back_only():
+    """Away from the obstacle at the pole, back towards the preferred angle at
+    return_pole: with return_pole=None the way back is faster."""
+    pe, n = elbow_dir()
+    near = (pe + 0.12 * n)[None]
+
+    def run(**kw):
+        av = exact(**kw)
+        out = [av.step(POSE, near).alpha_f for _ in range(150)]
+        away = abs(out[-1])
+        out += [av.step(POSE, np.empty((0, 3))).alpha_f for _ in range(100)]
+        return away, abs(out[-1])
+
+    away_slow, back_slow = run()
+    away_fast, back_fast = run(return_pole=None)
+    assert away_slow == pytest.approx(away_fast, abs=1e-12)  # same way out
+    assert away_slow > 0.1 and back_fast < back_slow  # the default comes back slower
+    with pytest.raises(InputError, match="return_pole: must be > 0"):
+        exact(return_pole=0.0)

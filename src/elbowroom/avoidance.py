@@ -70,7 +70,7 @@ import numpy as np
 from . import _fastgeom
 from . import kinematics as _k
 from ._checks import as_float_array, as_pose, finite_scalar, positive_scalar
-from .arcs import TWO_PI, wrap_angle
+from .arcs import TWO_PI, ArcSet, wrap_angle
 from .errors import ConfigError, InputError
 from .feasible import (
     alpha_rate_bound,
@@ -392,6 +392,9 @@ REQUIRED_MARGIN = 0.03
 #: Speed guard: when holding the arm angle is already too fast for the new pose, arm
 #: angles within +-SPEED_SEARCH rad (SPEED_SEARCH_POINTS each side) are tried.
 SPEED_SEARCH = 0.05
+#: Exact method: pole (1/s) of the way back towards the preferred arm angle
+#: (measured on the evaluation's scenarios: 0.1-0.2 1/s are best, README).
+RETURN_POLE = 0.2
 SPEED_SEARCH_POINTS = 20
 DT_JITTER = 0.5  # relative deviation of the step interval that is flagged
 
@@ -420,7 +423,10 @@ class Avoider:
         (:func:`~elbowroom.feasible.alpha_rate_bound`, times ``RATE_FRACTION``),
         optionally to ``max_alpha_rate`` / ``max_alpha_accel``. Where the arm angle
         is outside the feasible set (an obstacle moved onto the elbow) it leaves by
-        the shortest way at that rate (``"escaping"``). With no feasible angle the
+        the shortest way at that rate (``"escaping"``), unless that way crosses a
+        singular band of q2 or q6 (then the other way, or up to the band's edge),
+        and the filter restarts from rest once inside. The way back towards
+        ``preferred`` is smoothed with the slower ``return_pole``. With no feasible angle the
         step says so (``feasible=False``, ``offending``) and holds its target. If
         the joint limits leave nothing at any arm angle (a task beyond the limits,
         e.g. A4) the clearance arcs alone are used (``"joint_limits_ignored"``).
@@ -462,6 +468,11 @@ class Avoider:
     lookahead : float
         Exact method: also avoid where each obstacle element will be after this
         time (s) at its current velocity (0 disables).
+    return_pole : float or None
+        Exact method: pole (1/s) of the smoothing while the arm angle moves back
+        towards the preferred one, when below ``pole`` (default 0.2; None: the
+        pole). Away from an obstacle the elbow moves at ``pole``, back slowly: an
+        elbow that hurries back is caught by the next pass of the arm.
 
     Online input contract
     ---------------------
@@ -531,6 +542,7 @@ class Avoider:
         target_inset: float = TARGET_INSET,
         lookahead: float = LOOKAHEAD,
         singularity_margin: float = SINGULARITY_MARGIN,
+        return_pole: float | None = RETURN_POLE,
     ) -> None:
         settings = {k: v for k, v in locals().items() if k not in ("self", "robot")}
         if not isinstance(robot, Robot):
@@ -581,6 +593,9 @@ class Avoider:
         self.singularity_margin = positive_scalar(
             singularity_margin, "singularity_margin", allow_zero=True
         )
+        self.return_pole = (
+            None if return_pole is None else positive_scalar(return_pole, "return_pole")
+        )
         self._guarded = _singularity_guarded(robot, self.config, self.singularity_margin)
         init = (
             self.preferred
@@ -588,6 +603,7 @@ class Avoider:
             else finite_scalar(initial_alpha, "initial_alpha")
         )
         self.filter = CriticallyDampedFilter(self.pole, self.dt, init)
+        self._return_filter = None
         self._initial = init
         self._settings = settings
         self.reset()
@@ -963,7 +979,17 @@ class Avoider:
         else:
             target, _ = exact_target(arcs, alpha_prev, self.preferred)
         lower, upper = -math.inf, math.inf
-        start = arcs.nearest(alpha_prev) if escaping else alpha_prev
+        start, offset = alpha_prev, 0.0  # where the elbow enters its arc, how far away
+        band_lo, band_hi = -math.inf, math.inf
+        if escaping:
+            start = arcs.nearest(alpha_prev)
+            offset = wrap_angle(start - alpha_prev)
+            offset, start, band_lo, band_hi = self._escape_way(
+                pose, arcs, alpha_prev, offset, start
+            )
+            inside = arcs.nearest_in_component(self.preferred, start)
+            if inside is not None and not (stale and self._last_alpha_c is not None):
+                target = inside
         comp = arcs.component(start) if usable else None
         if comp is not None and comp[1] - comp[0] < TWO_PI:
             lo, hi = comp
@@ -972,7 +998,7 @@ class Avoider:
             inset = min(self.target_inset, 0.5 * (hi - lo))
             x_start = lo + (start - lo) % TWO_PI
             x_goal = min(max(lo + (target - lo) % TWO_PI, lo + inset), hi - inset)
-            base = alpha_prev + wrap_angle(start - alpha_prev)
+            base = alpha_prev + offset
             goal = base + (x_goal - x_start)  # along the arc, never across its ends
             edge = min(self.arc_tol, 0.5 * (hi - lo))
             lower = base + (lo - x_start) + edge
@@ -983,9 +1009,9 @@ class Avoider:
             # Outside the feasible set (an obstacle moved onto the elbow): leave it
             # by the shortest way at the largest admissible rate, not at the filter's.
             flags.append("escaping")
-            y = y_c = goal
+            y = y_c = min(max(goal, band_lo), band_hi)
         else:
-            y = self.filter.step(goal)
+            y = self._smooth(goal, alpha_prev)
             y_c = min(max(y, lower), upper)
             if y_c != y:
                 flags.append("clamped")
@@ -1001,12 +1027,70 @@ class Avoider:
         if alpha_prev + step != y_c:
             flags.append("rate_limited")
         alpha_f = alpha_prev + step
-        if escaping or alpha_f != y:
+        if escaping and arcs.contains(alpha_f) and not math.isfinite(self.max_alpha_accel):
+            # Back inside: the filter starts from rest at the command, so the escape's
+            # speed does not carry the elbow past the target into the next obstacle
+            # (not with an acceleration limit, which the stop would break).
+            self.filter.reset(inputs=(goal, goal), outputs=(alpha_f, alpha_f))
+        elif escaping or alpha_f != y:
             # The command is not the filter's own output (escape, clamp, rate or
             # acceleration limit): the filter continues from what was commanded.
             self.filter.reset(inputs=(goal, x1), outputs=(alpha_f, alpha_prev))
         avoiding = usable and not arcs.contains(self.preferred)
         return goal, alpha_f, feasible, avoiding, offending, alternatives
+
+    def _escape_way(self, pose, arcs, alpha_prev, offset, start):
+        """The way out of the feasible set's complement that does not cross a singular
+        band of q2 or q6 (or their limits), where the moving pose would drive q1/q3 or
+        q5/q7 beyond their speed limits.
+
+        The shortest way (``offset`` to ``start``) if it does not cross one, else the
+        other way if that does not; if both do, the shortest way, bounded at the
+        band's edge. Returns (offset, start, lower, upper): the signed distance to
+        the entry angle, the entry, and bounds on the command (+-inf: none).
+        """
+        lim = joint_limit_arcs_by_joint(self._guarded, pose, self.config, 0.0)
+        blocked = lim[1].intersect(lim[5]).complement()
+        if blocked.is_empty or blocked.contains(alpha_prev):
+            return offset, start, -math.inf, math.inf
+
+        def crosses(off):
+            way = (alpha_prev, alpha_prev + off) if off >= 0.0 else (alpha_prev + off, alpha_prev)
+            return blocked.intersect(ArcSet([way])).measure > self.arc_tol
+
+        def first(arc_set, sign):
+            """Signed distance and angle of ``arc_set``'s first end point from alpha_prev."""
+            gap, end = min(
+                ((sign * (a - alpha_prev)) % TWO_PI, a) for lo, hi in arc_set.arcs for a in (lo, hi)
+            )  # fmt: skip
+            return sign * gap, end
+
+        if not crosses(offset):
+            return offset, start, -math.inf, math.inf
+        other, entry = first(arcs, -1.0 if offset >= 0.0 else 1.0)
+        if not crosses(other):
+            return other, wrap_angle(entry), -math.inf, math.inf
+        edge, _ = first(blocked, 1.0 if offset >= 0.0 else -1.0)
+        if offset >= 0.0:
+            return offset, start, -math.inf, alpha_prev + edge - self.arc_tol
+        return offset, start, alpha_prev + edge + self.arc_tol, math.inf
+
+    def _smooth(self, goal: float, alpha_prev: float) -> float:
+        """One filter step towards ``goal``; towards the preferred arm angle (the
+        obstacle has left) with the slower RETURN_POLE when that is below the pole."""
+        rp = self.return_pole
+        back = abs(wrap_angle(goal - self.preferred)) < abs(wrap_angle(alpha_prev - self.preferred))
+        if rp is None or rp >= self.pole or not back:
+            return self.filter.step(goal)
+        f = self._return_filter
+        if f is None or f.pole != rp or f.dt != self.dt:
+            f = self._return_filter = CriticallyDampedFilter(rp, self.dt, alpha_prev)
+        st = self.filter.state
+        f.reset(inputs=st[:2], outputs=st[2:])
+        y = f.step(goal)
+        st = f.state
+        self.filter.reset(inputs=st[:2], outputs=st[2:])
+        return y
 
     def _continuous(self, q):
         """Joint angles unwrapped relative to the last command (the IK reports (-pi, pi]):
