@@ -64,7 +64,11 @@ def test_best_path_equals_exhaustive_search(seed, m, t_n, window, start):
     q = rng.normal(0.0, 1.0, (t_n, m, 2))
     limit = np.array([1.0, 1.5])
     weight = 50.0
-    res = oracles.best_path(cost, q, limit, start, window, speed_weight=weight)
+    res = oracles.best_path(cost, q, limit, start, window, speed_weight=weight, backend="numpy")
+    pytest.importorskip("numba")
+    fast = oracles.best_path(cost, q, limit, start, window, speed_weight=weight, backend="numba")
+    assert np.array_equal(fast.index, res.index) and fast.cost == res.cost
+    assert (fast.speed_violations, fast.at_window) == (res.speed_violations, res.at_window)
     expected = brute_force(cost, q, limit, start, window, weight)
     assert res.cost == pytest.approx(expected, abs=COST_TOL)
     # The reported path is a real one with that cost, from start, within the window.
@@ -159,6 +163,18 @@ def test_protected_samples_count_first(scenario, results):
 
     assert bad(guarded) <= bad(plain)
     assert np.count_nonzero(guarded.margin < 0) >= np.count_nonzero(plain.margin < 0)
+
+
+def test_compiled_and_numpy_recursions_give_the_same_path(scenario):
+    pytest.importorskip("numba")
+    margin, valid, q = oracles.grid_data(scenario, 90)
+    cost = (margin < 0) + 10.0 * ~valid
+    limit = scenario.robot.max_speed * scenario.dt
+    a = oracles.best_path(cost, q, limit, 45, 6, backend="numpy")
+    b = oracles.best_path(cost, q, limit, 45, 6, backend="numba")
+    assert np.array_equal(a.index, b.index) and a.cost == b.cost
+    with pytest.raises(InputError, match="backend: expected one of"):
+        oracles.best_path(cost, q, limit, 45, 6, backend="gpu")
 
 
 def test_shared_grid_gives_the_same_paths(scenario, results):

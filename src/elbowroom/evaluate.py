@@ -462,8 +462,10 @@ def register(subparsers) -> None:
         "evaluate",
         help="evaluate the avoiders on random scenarios (local or on a Dask cluster)",
         description="Run N random scenarios with no avoidance, the paper's method, exact"
-        " (when available) and the oracle; write per-sample results (Parquet or CSV), a"
-        " summary table (Markdown, CSV), the targets and plots.",
+        " (when available), hindsight (the best joint-speed-admissible path, knowing the"
+        " future) and the oracle (the best angle per sample, ignoring dynamics); write"
+        " per-sample results (Parquet or CSV), a summary table (Markdown, CSV), the targets"
+        " and plots.",
     )
     p.add_argument(
         "--scenarios",

@@ -297,8 +297,16 @@ class PathResult:
     at_window: int
 
 
-def best_path(cost: np.ndarray, q: np.ndarray, step_limit, start: int, window: int,
-              speed_weight: float | None = None) -> PathResult:  # fmt: skip
+def best_path(
+    cost: np.ndarray,
+    q: np.ndarray,
+    step_limit,
+    start: int,
+    window: int,
+    speed_weight: float | None = None,
+    *,
+    backend: str = "auto",
+) -> PathResult:
     r"""Minimum-cost path on a circular grid under per-joint step limits (Viterbi).
 
     A path visits one grid angle per sample, starts at index ``start`` and moves at
@@ -324,6 +332,9 @@ def best_path(cost: np.ndarray, q: np.ndarray, step_limit, start: int, window: i
     speed_weight : float, optional
         Cost of a transition above a step limit; default ``(sum(cost) + 1)``, above
         every path's cost without one (speed violations count first).
+    backend : {"auto", "numba", "numpy"}
+        The compiled recursion (:mod:`elbowroom._fastdp`, extra ``fast``; "auto" uses
+        it when numba is installed) or the numpy reference; the same path either way.
 
     Returns
     -------
@@ -351,6 +362,13 @@ def best_path(cost: np.ndarray, q: np.ndarray, step_limit, start: int, window: i
     offsets = np.arange(-window, window + 1)
     if m % 2 == 0 and window == m // 2:
         offsets = offsets[1:]  # -m/2 and +m/2 are the same cell
+    kernel = _dp_kernel(backend)
+    if kernel is not None:
+        value, back, slow = kernel(
+            np.ascontiguousarray(cost), np.ascontiguousarray(q), np.ascontiguousarray(limit),
+            int(start), offsets.astype(np.int64), float(speed_weight),
+        )  # fmt: skip
+        return _backtrack(value, back, slow, window, m)
     cells = np.arange(m)
     value = np.full(m, np.inf)
     value[start] = cost[0, start]
@@ -371,6 +389,12 @@ def best_path(cost: np.ndarray, q: np.ndarray, step_limit, start: int, window: i
         value = best + cost[t]
         back[t] = arg
         slow[t] = over
+    return _backtrack(value, back, slow, window, m)
+
+
+def _backtrack(value, back, slow, window: int, m: int) -> PathResult:
+    """The path ending at the least final value, from the back pointers."""
+    t_n = back.shape[0]
     j = int(np.argmin(value))
     total = float(value[j])
     index = np.empty(t_n, dtype=np.int64)
@@ -383,6 +407,27 @@ def best_path(cost: np.ndarray, q: np.ndarray, step_limit, start: int, window: i
         j = (j - d) % m
     index[0] = j
     return PathResult(index, total, violations, edges)
+
+
+BACKENDS = ("auto", "numba", "numpy")
+_DP: list = []  # [kernel or None] once the import was tried
+
+
+def _dp_kernel(backend: str):
+    """The compiled recursion for ``backend``, or None for the numpy reference."""
+    if backend not in BACKENDS:
+        raise InputError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return None
+    if not _DP:
+        try:
+            from ._fastdp import viterbi
+        except ImportError:
+            viterbi = None
+        _DP.append(viterbi)
+    if _DP[0] is None and backend == "numba":
+        raise ImportError("backend 'numba' needs numba (pip install 'elbowroom[fast]')")
+    return _DP[0]
 
 
 def hindsight(
