@@ -209,3 +209,43 @@ def test_return_pole_slows_the_way_back_only():
     assert away_slow > 0.1 and back_fast < back_slow  # the default comes back slower
     with pytest.raises(InputError, match="return_pole: must be > 0"):
         exact(return_pole=0.0)
+
+
+def test_task_preview_keeps_the_joint_speeds_through_a_wrist_singularity():
+    """Scenario 318 of the README's evaluation: a wrist singularity band forms at the
+    elbow's arm angle; without the task's next poses the elbow is caught in it (21x
+    the speed limits), with them it crosses early and every joint stays within its limit."""
+    from elbowroom.simulation import run
+
+    sc = _random(318)
+    plain = run(sc, "exact")
+    assert _speed_fraction(sc, plain.q) > 5.0
+    rec = run(sc, "exact", preview=True)
+    assert _speed_fraction(sc, rec.q) <= 1.0 + SPEED_SLACK
+    assert np.max(rec.tracking_position) < 1e-9
+
+
+def test_bad_preview_is_ignored_and_reported():
+    av = exact()
+    av.step(POSE, np.empty((0, 3)))
+    res = av.step(POSE, np.empty((0, 3)), preview=np.full((3, 4, 4), np.nan))
+    assert res.ok and "bad_preview" in res.flags
+    res = av.step(POSE, np.empty((0, 3)), preview=np.zeros((3, 3)))
+    assert res.ok and "bad_preview" in res.flags
+    strict = exact(strict=True)
+    strict.step(POSE, np.empty((0, 3)))
+    with pytest.raises(InputError, match=r"preview: expected shape \(\.\.\., 4, 4\)"):
+        strict.step(POSE, np.empty((0, 3)), preview=np.zeros((3, 3)))
+    with pytest.raises(InputError, match="preview: contains 48 non-finite"):
+        strict.step(POSE, np.empty((0, 3)), preview=np.full((3, 4, 4), np.nan))
+
+
+def test_preview_far_from_singularities_changes_nothing():
+    """Away from q2 = 0 and q6 = 0 the preview is not used: the same commands."""
+    pe, n = elbow_dir()
+    obs = (pe + 0.15 * n)[None]
+    a, b = exact(), exact()
+    for _ in range(50):
+        ra = a.step(POSE, obs)
+        rb = b.step(POSE, obs, preview=np.repeat(POSE[None], 20, axis=0))
+        assert ra.alpha_f == rb.alpha_f and "previewed" not in rb.flags

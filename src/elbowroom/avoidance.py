@@ -395,6 +395,14 @@ SPEED_SEARCH = 0.05
 #: Exact method: pole (1/s) of the way back towards the preferred arm angle
 #: (measured on the evaluation's scenarios: 0.1-0.2 1/s are best, README).
 RETURN_POLE = 0.2
+#: Exact method with a task preview (``step(..., preview=...)``): the horizon (s), the
+#: spacing of its points (s), the watch distance from q2 = 0 or q6 = 0 at the current
+#: arm angle that starts the check (rad), and the grid of arm angles (+-width, rad).
+PREVIEW_HORIZON = 1.5
+PREVIEW_STEP = 0.05
+PREVIEW_WATCH = 0.35
+PREVIEW_WIDTH = 0.6
+PREVIEW_GRID = 61
 SPEED_SEARCH_POINTS = 20
 DT_JITTER = 0.5  # relative deviation of the step interval that is flagged
 
@@ -798,7 +806,7 @@ class Avoider:
         return now
 
     # ------------------------------------------------------------------ step
-    def step(self, pose, obstacles, t: float | None = None) -> StepResult:
+    def step(self, pose, obstacles, t: float | None = None, *, preview=None) -> StepResult:
         """One control cycle: target pose and current obstacles -> command.
 
         Parameters
@@ -809,6 +817,14 @@ class Avoider:
             Base frame, m; K may be 0; None means no new measurement this cycle.
         t : float, optional
             Time of this step, s (must increase); default: steps times ``dt``.
+        preview : array, shape (H, 4, 4), optional
+            Exact method: the task's next target poses, ``dt`` apart (``preview[0]``
+            is the next step's pose), when the robot's trajectory is planned ahead.
+            Near a shoulder or wrist singularity the step then keeps only arm angles
+            from which the planned poses can be followed within the joint speed
+            limits over the next PREVIEW_HORIZON s (flag ``"previewed"`` when that
+            moved the command). A malformed preview is ignored (``"bad_preview"``;
+            raised with ``strict``). The human arms' motion stays unknown.
         """
         t0 = time.perf_counter()
         flags: list[str] = []
@@ -879,6 +895,15 @@ class Avoider:
             d_mc, solid, p_col = g.d_mc, g.solid, g.p_col
             feasible = g.clearable
         self._last_alpha_c = alpha_c
+        if preview is not None and self.method == "exact" and self._last_q is not None:
+            ahead = self._preview_flanges(preview, flags)
+            if ahead is not None:
+                a = self._viable(flange, ahead, alpha_prev, alpha_f)
+                if a is not None and a != alpha_f:
+                    alpha_f = a
+                    x1, x2, _, y2 = self.filter.state
+                    self.filter.reset(inputs=(x1, x2), outputs=(alpha_f, y2))
+                    flags.append("previewed")
         q, status = fast.ik(geom, flange, alpha_f, self.config)
         q = self._continuous(q)
         if self.speed_guard and self._last_q is not None and status != _k.IKStatus.UNREACHABLE:
@@ -1147,6 +1172,67 @@ class Avoider:
         self.filter.reset(inputs=(x1, x2), outputs=(alpha_lim, y2))
         q_lim, st_lim = _k.ik_scalar(self.robot.geometry, rows, alpha_lim, self.config)
         return alpha_lim, self._continuous(np.asarray(q_lim)), st_lim, True
+
+    def _preview_flanges(self, preview, flags):
+        """The preview's flange poses at the horizon points (n, 4, 4), or None."""
+        try:
+            pv = as_float_array(preview, "preview", (4, 4))
+            if pv.ndim != 3 or pv.shape[0] < 1:
+                raise InputError(f"preview: expected shape (H, 4, 4), got {pv.shape}")
+        except InputError:
+            if self.strict:
+                raise
+            flags.append("bad_preview")
+            return None
+        stride = max(1, round(PREVIEW_STEP / self.dt))
+        count = max(1, int(PREVIEW_HORIZON / (stride * self.dt)))
+        pts = pv[stride - 1 :: stride][:count]
+        if not len(pts):
+            return None
+        return self.robot._flange(pts), stride * self.dt
+
+    def _viable(self, flange, ahead, alpha_prev, alpha_f):
+        """The arm angle nearest ``alpha_f`` (within +-PREVIEW_WIDTH of ``alpha_prev``)
+        from which the previewed poses can be followed within the joint speed limits,
+        or None (nothing to change, or no such angle).
+
+        Runs only where the elbow's current arm angle comes within PREVIEW_WATCH rad of
+        a shoulder or wrist singularity (q2 or q6 near 0) over the preview. A backward
+        recursion over a grid of PREVIEW_GRID angles: an angle is viable at a horizon
+        point if its joints can reach a viable angle at the next point within the
+        speed limits; the command must also be reachable from the last one in ``dt``.
+        """
+        pts, spacing = ahead
+        geom, cfg = self.robot.geometry, self.config
+        cfgs = np.full(1, cfg)
+        q_here, st = _k.ik_vectorized(geom, pts, np.full(len(pts), alpha_prev), cfgs)
+        ok = st != _k.IKStatus.UNREACHABLE
+        if not ok.any() or np.min(np.abs(q_here[ok][:, [1, 5]])) >= PREVIEW_WATCH:
+            return None
+        alphas = alpha_prev + np.linspace(-PREVIEW_WIDTH, PREVIEW_WIDTH, PREVIEW_GRID)
+        poses = np.concatenate([np.asarray(flange, dtype=float)[None], pts])
+        qg, sg = _k.ik_vectorized(geom, poses[:, None], alphas[None, :], cfgs)
+        valid = sg != _k.IKStatus.UNREACHABLE
+        qg = np.where(valid[..., None], qg, 0.0)
+        step_lim = self.robot.max_speed * spacing
+        viable = valid[-1]
+        for h in range(len(poses) - 2, -1, -1):
+            d = np.abs(wrap_angle(qg[h + 1][None, :, :] - qg[h][:, None, :]))
+            reach = np.all(d <= step_lim, axis=2) & viable[None, :]
+            viable = valid[h] & reach.any(axis=1)
+        first = np.all(
+            np.abs(wrap_angle(qg[0] - self._last_q)) <= self.robot.max_speed * self.dt, axis=1
+        )
+        cand = viable & first
+        if not cand.any():
+            return None
+        here = np.abs(alphas - alpha_f)
+        i = int(np.argmin(np.where(cand, here, np.inf)))
+        # Keep the request when it is itself viable (between grid angles).
+        j = int(np.argmin(here))
+        if cand[j] and here[j] <= 0.5 * (alphas[1] - alphas[0]):
+            return None
+        return float(alphas[i])
 
     def _speed_anchor(self, rows, alpha_prev, alpha_f, excess):
         """An arm angle near ``alpha_prev`` at which the new pose is within the speed

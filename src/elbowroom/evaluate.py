@@ -15,7 +15,9 @@ Methods
 ``paper``
     :func:`~elbowroom.simulation.run_batch` (Algorithm 1 with the errata fixed).
 ``exact``
-    :func:`~elbowroom.simulation.run` with ``method="exact"``, run only when
+    :func:`~elbowroom.simulation.run` with ``method="exact"`` and the task preview
+    (``preview=True``: the robot's own planned poses over the next 1.5 s, which it
+    uses near singularities; the human arms' motion stays unknown), run only when
     :class:`~elbowroom.avoidance.Avoider` offers it (:func:`available_methods`).
 ``hindsight``
     The best arm-angle path within the joint speed limits, knowing the whole
@@ -128,7 +130,7 @@ def run_method(scenario: Scenario, method: str) -> MethodResult:
                 f"method: 'exact' is not available in this installation (Avoider.METHODS ="
                 f" {Avoider.METHODS})"
             )
-        return _from_record("exact", run(scenario, "exact"), t0)
+        return _from_record("exact", run(scenario, "exact", preview=True), t0)
     if method == "hindsight":
         return hindsight(scenario)
     if method == "oracle":
@@ -440,7 +442,7 @@ def _worst_pages(out: Path, results: list, specs: list, methods) -> list[Path]:
         worst = int(np.argmax(shares))
         spec = next(sp for sp in specs if sp["index"] == results[worst]["index"])
         sc = random_scenario(spec["seed"], spec["n_samples"], spec["dt"])
-        record = run_batch(sc) if method == "paper" else run(sc, method)
+        record = run_batch(sc) if method == "paper" else run(sc, method, preview=True)
         try:
             pages.append(write_html(record, out / f"worst_{method}.html",
                                     title=f"worst {method} scenario: {sc.name}"))  # fmt: skip

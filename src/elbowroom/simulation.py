@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -248,8 +249,15 @@ def _finish(
     )  # fmt: skip
 
 
-def run(scenario: Scenario, method: str = "paper", **avoider_options) -> RunRecord:
-    """Run the scenario one :meth:`Avoider.step` per sample (the control-loop path)."""
+def run(
+    scenario: Scenario, method: str = "paper", *, preview: bool = False, **avoider_options
+) -> RunRecord:
+    """Run the scenario one :meth:`Avoider.step` per sample (the control-loop path).
+
+    With ``preview=True`` each step also gets the task's next poses over the avoider's
+    preview horizon (``Avoider.step(..., preview=...)``; the exact method uses them
+    near singularities): the robot's own planned trajectory, not the human arms'.
+    """
     av = Avoider(
         scenario.robot, scenario.dt, scenario.pole, scenario.safety, method,
         preferred=scenario.preferred, config=scenario.config, **avoider_options,
@@ -259,8 +267,12 @@ def run(scenario: Scenario, method: str = "paper", **avoider_options) -> RunReco
         "q", "alpha_c", "alpha_f", "d_mc", "imminent", "solid", "p_c", "p_col", "status",
         "feasible")}  # fmt: skip
     t0 = time.perf_counter()
+    from .avoidance import PREVIEW_HORIZON
+
+    ahead = max(1, math.ceil(PREVIEW_HORIZON / scenario.dt)) if preview else 0
     for i in range(n):
-        res = av.step(scenario.poses[i], scenario.obstacles[i])
+        pv = scenario.poses[i + 1 : i + 1 + ahead] if i + 1 < n and ahead else None
+        res = av.step(scenario.poses[i], scenario.obstacles[i], preview=pv)
         for k in cols:
             cols[k].append(getattr(res, k))
     runtime = time.perf_counter() - t0
