@@ -249,3 +249,20 @@ def test_preview_far_from_singularities_changes_nothing():
         ra = a.step(POSE, obs)
         rb = b.step(POSE, obs, preview=np.repeat(POSE[None], 20, axis=0))
         assert ra.alpha_f == rb.alpha_f and "previewed" not in rb.flags
+
+
+def test_compiled_preview_check_equals_the_numpy_reference():
+    pytest.importorskip("numba")
+    from elbowroom import avoidance
+    from elbowroom._fastdp import viable_first
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        h, g = rng.integers(2, 6), rng.integers(3, 12)
+        qg = rng.uniform(-4.0, 4.0, (h, g, 7))
+        valid = rng.random((h, g)) < 0.9
+        step_lim = rng.uniform(0.5, 6.0, 7)
+        q_last = rng.uniform(-4.0, 4.0, 7)
+        first_lim = rng.uniform(0.5, 6.0, 7)
+        ref = avoidance._viable_first_numpy(qg, valid, step_lim, q_last, first_lim)
+        assert np.array_equal(viable_first(qg, valid, step_lim, q_last, first_lim), ref)

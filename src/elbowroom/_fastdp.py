@@ -51,3 +51,44 @@ def viterbi(cost, q, limit, start, offsets, speed_weight):  # pragma: no cover -
         for j in range(m):
             value[j] = best[j] + cost[t, j]
     return value, back, slow
+
+
+@njit(cache=True, error_model="numpy")
+def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - compiled
+    """The exact method's preview check (``Avoider._viable``): per grid angle, True if
+    it is reachable from ``q_last`` within ``first_lim`` and a chain of grid angles from
+    it follows every later horizon point within ``step_lim`` (joint differences wrapped
+    to (-pi, pi])."""
+    n_h, g, n_j = qg.shape
+    two_pi = 2.0 * np.pi
+    viable = valid[n_h - 1].copy()
+    nxt = np.empty(g, dtype=np.bool_)
+    for h in range(n_h - 2, -1, -1):
+        for i in range(g):
+            hit = False
+            if valid[h, i]:
+                for j in range(g):
+                    if not viable[j]:
+                        continue
+                    ok = True
+                    for k in range(n_j):
+                        d = (qg[h + 1, j, k] - qg[h, i, k] + np.pi) % two_pi - np.pi
+                        if abs(d) > step_lim[k]:
+                            ok = False
+                            break
+                    if ok:
+                        hit = True
+                        break
+            nxt[i] = hit
+        viable[:] = nxt
+    out = np.empty(g, dtype=np.bool_)
+    for i in range(g):
+        ok = viable[i]
+        if ok:
+            for k in range(n_j):
+                d = (qg[0, i, k] - q_last[k] + np.pi) % two_pi - np.pi
+                if abs(d) > first_lim[k]:
+                    ok = False
+                    break
+        out[i] = ok
+    return out

@@ -1215,15 +1215,8 @@ class Avoider:
         valid = sg != _k.IKStatus.UNREACHABLE
         qg = np.where(valid[..., None], qg, 0.0)
         step_lim = self.robot.max_speed * spacing
-        viable = valid[-1]
-        for h in range(len(poses) - 2, -1, -1):
-            d = np.abs(wrap_angle(qg[h + 1][None, :, :] - qg[h][:, None, :]))
-            reach = np.all(d <= step_lim, axis=2) & viable[None, :]
-            viable = valid[h] & reach.any(axis=1)
-        first = np.all(
-            np.abs(wrap_angle(qg[0] - self._last_q)) <= self.robot.max_speed * self.dt, axis=1
-        )
-        cand = viable & first
+        first_lim = self.robot.max_speed * self.dt
+        cand = _viable_first(qg, valid, step_lim, np.asarray(self._last_q, float), first_lim)
         if not cand.any():
             return None
         here = np.abs(alphas - alpha_f)
@@ -1297,6 +1290,35 @@ class Avoider:
             ok=False, feasible=False, stale=False, dropped=0, flags=tuple(flags),
             compute_time=time.perf_counter() - t0,
         )  # fmt: skip
+
+
+def _viable_first_numpy(qg, valid, step_lim, q_last, first_lim):
+    """Reference of :func:`elbowroom._fastdp.viable_first` (same result)."""
+    viable = valid[-1]
+    for h in range(len(qg) - 2, -1, -1):
+        d = np.abs(wrap_angle(qg[h + 1][None, :, :] - qg[h][:, None, :]))
+        reach = np.all(d <= step_lim, axis=2) & viable[None, :]
+        viable = valid[h] & reach.any(axis=1)
+    first = np.all(np.abs(wrap_angle(qg[0] - q_last)) <= first_lim, axis=1)
+    return viable & first
+
+
+_VIABLE: list = []  # [kernel or None] once the import was tried
+
+
+def _viable_first(qg, valid, step_lim, q_last, first_lim):
+    """The preview check, compiled when numba is installed (extra ``fast``)."""
+    if not _VIABLE:
+        try:
+            from ._fastdp import viable_first
+        except ImportError:
+            viable_first = None
+        _VIABLE.append(viable_first)
+    kernel = _VIABLE[0]
+    if kernel is None:
+        return _viable_first_numpy(qg, valid, step_lim, q_last, first_lim)
+    c = np.ascontiguousarray
+    return kernel(c(qg), c(valid), c(step_lim), c(q_last), c(first_lim, dtype=float))
 
 
 def _singularity_guarded(robot: Robot, config: int, margin: float) -> Robot:
