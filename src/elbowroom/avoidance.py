@@ -1144,7 +1144,7 @@ class Avoider:
             return alpha_f, q, status, False
         geom, cfg = self.robot.geometry, self.config
         anchor = alpha_prev
-        q_lo, _ = _k.ik_scalar(geom, rows, anchor, cfg)
+        q_lo, st_lo = _k.ik_scalar(geom, rows, anchor, cfg)
         if excess(q_lo) > 1.0:
             # Holding the arm angle is too fast for the new pose (near a shoulder or
             # wrist singularity a small change of alpha turns q1/q3 or q5/q7 quickly):
@@ -1156,8 +1156,7 @@ class Avoider:
                 if excess(q_lo) < excess(q):
                     x1, x2, _, y2 = self.filter.state
                     self.filter.reset(inputs=(x1, x2), outputs=(alpha_prev, y2))
-                    st = _k.ik_scalar(geom, rows, alpha_prev, cfg)[1]
-                    return alpha_prev, self._continuous(np.asarray(q_lo)), st, True
+                    return alpha_prev, self._continuous(np.asarray(q_lo)), st_lo, True
                 return alpha_f, q, status, True
         lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
         for _ in range(30):  # 2^-30 of the step: far below any joint resolution

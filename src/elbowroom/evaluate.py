@@ -198,6 +198,7 @@ def _run_methods(sc: Scenario, methods) -> tuple[dict, int | None]:
     """
     both = "oracle" in methods and "hindsight" in methods
     shared = grid_data(sc, ORACLE_GRID) if both and ORACLE_GRID == 2 * HINDSIGHT_GRID else None
+    sub = None if shared is None else tuple(x[:, ::2] for x in shared)  # hindsight's grid
     results = {}
     for m in methods:
         if shared is not None and m in ("oracle", "hindsight"):
@@ -205,14 +206,13 @@ def _run_methods(sc: Scenario, methods) -> tuple[dict, int | None]:
             if m == "oracle":
                 results[m] = oracle(sc, _grid_data=shared)
             else:
-                results[m] = hindsight(sc, _grid_data=tuple(x[:, ::2] for x in shared))
+                results[m] = hindsight(sc, _grid_data=sub)
             results[m].runtime_s = time.perf_counter() - t0
         else:
             results[m] = run_method(sc, m)
     protected_bad = None
     if both:
         orc = results["oracle"].margin
-        sub = None if shared is None else tuple(x[:, ::2] for x in shared)
         best = hindsight(sc, protect=orc >= TARGET_ORACLE_MARGIN,
                          protect_below=TARGET_EXACT_MARGIN, _grid_data=sub)  # fmt: skip
         protected_bad = int(np.count_nonzero(
