@@ -605,7 +605,7 @@ class Avoider:
                 qa = self._execute(qa, flags)
                 self._alphas = (alpha_f, self._alphas[0])
             self._remember(qa)
-        if not robot.within_limits(qa):
+        if not guard.inside_position_limits(qa):
             flags.append("outside_joint_limits")  # never silent: the robot would stop
         inputs.done(now)
         margin, clearance = self._margins(qa, segs, obst.radius)

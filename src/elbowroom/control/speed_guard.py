@@ -41,26 +41,54 @@ class SpeedGuard:
 
     def __init__(self, robot: Robot, dt: float, config: int) -> None:
         self.robot, self.dt, self.config = robot, dt, config
-        self.last_q: np.ndarray | None = None
+        # Per-joint step limit as plain floats: the checks of every step run on 7 floats,
+        # where numpy's per-call overhead (a few us per reduction) would dominate.
+        self._step_limit = (robot.max_speed * dt).tolist()
+        self._bounds = list(zip(robot.lower.tolist(), robot.upper.tolist(), strict=True))
+        self._last: np.ndarray | None = None
+        self._last_list: list | None = None
+
+    @property
+    def last_q(self) -> np.ndarray | None:
+        """The last command (7,), or None before the first one."""
+        return self._last
+
+    @last_q.setter
+    def last_q(self, q) -> None:
+        self._last = q
+        self._last_list = None if q is None else np.asarray(q, dtype=float).tolist()
 
     def continuous(self, q):
         """Joint angles unwrapped relative to the last command (the IK reports (-pi, pi]):
         a joint passing +-pi moves a little, not a turn. Such a joint is beyond the iiwa's
         limits anyway; the command stays continuous for the controller."""
-        last = self.last_q
+        last = self._last_list
         q = np.asarray(q, dtype=float)
-        if last is None or not np.all(np.isfinite(q)):
+        if last is None:
             return q
-        jump = q - last
-        if np.all(np.abs(jump) <= np.pi):
+        pi = math.pi
+        for a, b in zip(q.tolist(), last, strict=True):
+            if not -pi <= a - b <= pi:  # also a NaN
+                break
+        else:
             return q  # the usual case: unchanged, bit for bit
+        if not np.all(np.isfinite(q)):
+            return q
+        jump = q - self._last
         turns = np.round(jump / (2.0 * np.pi))
         return np.where(np.abs(jump) > np.pi, q - 2.0 * np.pi * turns, q)
 
     def within(self, q) -> bool:
         """True when ``q`` (7,) is reachable from the last command within the speed limits."""
-        step = np.abs(self.continuous(q) - self.last_q)
-        return bool(np.all(step <= self.robot.max_speed * self.dt))
+        qc = self.continuous(q).tolist()
+        return all(
+            abs(a - b) <= v for a, b, v in zip(qc, self._last_list, self._step_limit, strict=True)
+        )
+
+    def inside_position_limits(self, q) -> bool:
+        """:meth:`Robot.within_limits` for one command ``q`` (7,) on plain floats (False
+        for a NaN)."""
+        return all(lo <= x <= hi for x, (lo, hi) in zip(q.tolist(), self._bounds, strict=True))
 
     def toward(self, q) -> np.ndarray:
         """The command one step from the last one towards ``q`` (7,), every joint at
@@ -75,8 +103,8 @@ class SpeedGuard:
         Returns (alpha, q, status, limited); ``filt``'s last output is set to the
         commanded arm angle when it changed.
         """
-        limit = (self.robot.max_speed * self.dt).tolist()
-        last = self.last_q.tolist()
+        limit = self._step_limit
+        last = self._last_list
 
         def excess(qq):
             qq = self.continuous(qq)
