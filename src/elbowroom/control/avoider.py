@@ -565,7 +565,7 @@ class Avoider:
         q = guard.continuous(q)
         if self.speed_guard and self._last_q is not None and status != _k.IKStatus.UNREACHABLE:
             alpha_f, q, status, limited = guard.limit(
-                self.filter, rows, alpha_prev, alpha_f, q, status
+                self.filter, rows, alpha_prev, alpha_f, q, status, flange
             )
             if limited:
                 flags.append("speed_limited")

@@ -32,6 +32,14 @@ SPEED_SEARCH_POINTS = 20
 CATCH_UP_FRACTION = 1.0 - 1e-9
 
 
+def _compiled_ik():
+    """The compiled scalar IK (the step geometry's numba backend), or None without numba."""
+    from .._kernels import fastgeom
+
+    backend = fastgeom.get_backend("auto")
+    return backend.ik if backend.name == "numba" else None
+
+
 class SpeedGuard:
     """Joint-speed check of the commands of one robot at sample time ``dt``.
 
@@ -97,9 +105,12 @@ class SpeedGuard:
         last = self.last_q
         return last + np.clip(self.continuous(q) - last, -lim, lim)
 
-    def limit(self, filt, rows, alpha_prev, alpha_f, q, status):
+    def limit(self, filt, rows, alpha_prev, alpha_f, q, status, flange=None):
         """Shorten the arm-angle step until every joint is within its speed limit.
 
+        ``rows`` is the flange pose as nested lists; ``flange`` the same pose as a
+        float64 (4, 4) array, which lets the search solve with the compiled IK (bitwise
+        equal to the plain one, a third of its cost).
         Returns (alpha, q, status, limited); ``filt``'s last output is set to the
         commanded arm angle when it changed.
         """
@@ -112,15 +123,15 @@ class SpeedGuard:
 
         if excess(q) <= 1.0:
             return alpha_f, q, status, False
-        geom, cfg = self.robot.geometry, self.config
+        solve = self._solver(rows, flange)
         anchor = alpha_prev
-        q_lo, st_lo = _k.ik_scalar(geom, rows, anchor, cfg)
+        q_lo, st_lo = solve(anchor)
         if excess(q_lo) > 1.0:
             # Holding the arm angle is too fast for the new pose (near a shoulder or
             # wrist singularity a small change of alpha turns q1/q3 or q5/q7 quickly):
             # the admissible arm angle nearest the requested one within
             # SPEED_SEARCH, if any. If none, the pose itself asks for the speed.
-            anchor = self._anchor(rows, alpha_prev, alpha_f, excess)
+            anchor = self._anchor(solve, alpha_prev, alpha_f, excess)
             if anchor is None:
                 # The pose itself asks for the speed: do not add to it by moving alpha.
                 if excess(q_lo) < excess(q):
@@ -130,17 +141,27 @@ class SpeedGuard:
         lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
         for _ in range(30):  # 2^-30 of the step: far below any joint resolution
             mid = 0.5 * (lo + hi)
-            qm, _ = _k.ik_scalar(geom, rows, anchor + mid * (alpha_f - anchor), cfg)
+            qm, _ = solve(anchor + mid * (alpha_f - anchor))
             if excess(qm) <= 1.0:
                 lo = mid
             else:
                 hi = mid
         alpha_lim = anchor + lo * (alpha_f - anchor)
         filt.replace_output(alpha_lim)
-        q_lim, st_lim = _k.ik_scalar(self.robot.geometry, rows, alpha_lim, self.config)
+        q_lim, st_lim = solve(alpha_lim)
         return alpha_lim, self.continuous(np.asarray(q_lim)), st_lim, True
 
-    def _anchor(self, rows, alpha_prev, alpha_f, excess):
+    def _solver(self, rows, flange):
+        """``alpha -> (q, status)`` at this step's pose: the compiled IK where numba runs
+        the step and ``flange`` is given, else the plain-float core."""
+        geom, cfg = self.robot.geometry, self.config
+        if flange is not None:
+            kernel = _compiled_ik()
+            if kernel is not None:
+                return lambda a: kernel(geom, flange, a, cfg)
+        return lambda a: _k.ik_scalar(geom, rows, a, cfg)
+
+    def _anchor(self, solve, alpha_prev, alpha_f, excess):
         """An arm angle near ``alpha_prev`` at which the new pose is within the speed
         limits (the one nearest ``alpha_f``), or None.
 
@@ -148,10 +169,9 @@ class SpeedGuard:
         a golden-section refinement around the scan's least excess: near a shoulder
         singularity the admissible window is a few mrad wide.
         """
-        geom, cfg = self.robot.geometry, self.config
 
         def score(a):
-            qa, st = _k.ik_scalar(geom, rows, a, cfg)
+            qa, st = solve(a)
             return math.inf if st == _k.IKStatus.UNREACHABLE else excess(qa)
 
         h = SPEED_SEARCH / SPEED_SEARCH_POINTS
