@@ -104,7 +104,9 @@ def print_report(machine: dict, results: list[Result], ratios: dict, targets: li
         Console(width=200).print(table)
     for r in results:  # the fresh-process rows (benchmarks/startup.py): what the process saw
         ev = r.evaluation if r.skipped is None else {}
-        if "construct_s" in ev:
+        if "construct_s" in ev and "first_step_s" not in ev:
+            print(f"startup: {r.name}: {ev['construct_s']:.2f} s (import {ev['import_s']:.2f} s)")
+        elif "construct_s" in ev:
             first, med, p99 = ev["first_step_s"], ev["later_median_s"], ev["later_p99_s"]
             print(f"startup: {r.name}: construction {ev['construct_s']:.2f} s, first step "
                   f"{_fmt_time(first)}, later steps median {_fmt_time(med)} / p99 "

@@ -96,6 +96,47 @@ def _warm_paper(ctx: Context) -> Bench:
     return _startup_case("paper", cold=False)
 
 
+_FLOOR_MODULE = """
+import time
+t0 = time.perf_counter()
+import numba
+t1 = time.perf_counter()
+
+@numba.njit(cache=True)
+def one(x):
+    return x + 1.0
+
+one(1.0)
+t2 = time.perf_counter()
+print('{"import_s": %r, "construct_s": %r}' % (t1 - t0, t2 - t0))
+"""
+
+
+@register("numba's floor: new process, import numba + one cached trivial kernel", repeat=5,
+          quick_repeat=1)  # fmt: skip
+def _numba_floor(ctx: Context) -> Bench:
+    """What any numba-compiled library pays in a fresh process before its first kernel
+    runs: ``import numba`` and numba's target set-up on the first cached function (a
+    one-line kernel from a warm cache). Its ``construct_s`` is the bound below the
+    warm-cache construction rows above."""
+    tmp = tempfile.mkdtemp(prefix="elbowroom-floor-")
+    mod = Path(tmp) / "floor_kernel.py"
+    mod.write_text(_FLOOR_MODULE)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "cache")}
+    reports: list[dict] = []
+
+    def call():
+        out = subprocess.run([sys.executable, str(mod)], capture_output=True, text=True,
+                             check=True, timeout=600, env=env)  # fmt: skip
+        reports.append(json.loads(out.stdout.strip().splitlines()[-1]))
+
+    def evaluate():
+        return {k: float(np.median([r[k] for r in reports[1:] or reports])) for k in reports[0]}
+
+    note = "fresh process, numba's cache filled by the warm-up run: import + first call"
+    return Bench(call, [()], 1, evaluate, warmup=1, note=note)
+
+
 # --------------------------------------------------------------------------- fallback
 
 
