@@ -1,5 +1,7 @@
 """The paper's avoider: the clearing rotation, Algorithm 1 branch by branch, the step."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -303,3 +305,33 @@ def test_unknown_method_names_the_choices():
 
     with pytest.raises(InputError, match=r"method: expected one of \('paper', 'exact', 'none'\)"):
         Avoider(Robot.iiwa7(), 0.01, 1.0, SafetyVolume(0.1, 0.2), "fast")
+
+
+def test_avoider_signature_defaults_are_the_settings_defaults():
+    """``Avoider.__init__`` documents the settings; ``AvoiderSettings`` validates them:
+    the two lists of names and defaults must be the same."""
+    import dataclasses
+    import inspect
+
+    from elbowroom.control.settings import AvoiderSettings
+
+    params = list(inspect.signature(Avoider.__init__).parameters.values())[2:]  # self, robot
+    fields = dataclasses.fields(AvoiderSettings)
+    assert [p.name for p in params] == [f.name for f in fields]
+    for p, f in zip(params, fields, strict=True):
+        expected = inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default
+        assert p.default == expected, p.name
+
+
+def test_settings_validated_normalizes_and_names_the_field():
+    from elbowroom.control.settings import AvoiderSettings
+
+    base = {f: getattr(AvoiderSettings, f, None) for f in AvoiderSettings.names()}
+    base.update(dt=0.01, pole=1, safety=SafetyVolume(0.1, 0.2), config=np.int64(3))
+    st = AvoiderSettings.validated(base)
+    assert (st.config, type(st.config)) == (3, int)
+    assert st.max_alpha_rate == math.inf and st.initial_alpha == st.preferred == 0.0
+    with pytest.raises(InputError, match=r"^max_alpha_accel: "):
+        AvoiderSettings.validated({**base, "max_alpha_accel": -2.0})
+    with pytest.raises(InputError, match=r"^min_confidence: must be in \[0, 1\), got 1.0"):
+        AvoiderSettings.validated({**base, "min_confidence": 1.0})

@@ -1,9 +1,9 @@
 r"""The control step: :class:`Avoider`, one pure step per control cycle.
 
-Size: about 730 lines: the validation of the step's 28 settings and the composition
-of its parts (inputs, method, speed and acceleration guards, hardware stage, warm-up);
-the parts live in their own modules, moving the settings into a validated dataclass is
-the next clean-up.
+Size: about 650 lines: the composition of the step's parts (inputs, method, speed and
+acceleration guards, hardware stage, warm-up), its run state and the parameter docs;
+the parts live in their own modules, the settings' validation in
+:mod:`~elbowroom.control.settings`.
 
 The avoider composes, per step:
 
@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from .._checks import as_float_array, finite_scalar, positive_scalar
+from .._checks import as_float_array, finite_scalar
 from .._kernels import fastgeom as _fastgeom
 from .._kernels import warn_fallback
 from ..errors import ConfigError, InputError
@@ -66,12 +66,13 @@ from .inputs import MAX_RANGE, OBSTACLE_TIMEOUT, InputReader, ObstacleFrame
 from .method import ArmAngleMethod, StepContext
 from .paper import PaperMethod
 from .result import StepResult
+from .settings import METHODS, AvoiderSettings
 from .speed_guard import SpeedGuard
 
 __all__ = ["METHODS", "Avoider", "ObstacleFrame", "StepResult"]
 
-#: The arm-angle methods ``Avoider(..., method=...)`` accepts.
-METHODS = ("paper", "exact", "none")
+#: The settings an avoider mirrors as attributes (``av.pole``, ``av.method``, ...).
+_PUBLIC = tuple(n for n in AvoiderSettings.names() if n not in ("initial_alpha", "latency"))
 
 
 class Avoider:
@@ -270,92 +271,35 @@ class Avoider:
     # ------------------------------------------------------------------ settings
     @staticmethod
     def _build(robot: Robot, s: dict) -> dict:
-        """Validate the settings ``s`` and build the step's parts (raises InputError)."""
-        safety, method, config = s["safety"], s["method"], s["config"]
-        if not isinstance(safety, SafetyVolume):
-            raise InputError(f"safety: expected a SafetyVolume, got {type(safety).__name__}")
-        if method not in METHODS:
-            raise InputError(f"method: expected one of {METHODS}, got {method!r}")
-        if isinstance(config, bool) or not (
-            isinstance(config, int | np.integer) and 0 <= int(config) <= 7
-        ):
-            raise InputError(f"config: expected an integer 0..7, got {config!r}")
-        config = int(config)
-        if not isinstance(s["hardware_stage"], bool | np.bool_):
-            raise InputError(f"hardware_stage: expected True or False, got {s['hardware_stage']!r}")
-        stage = bool(s["hardware_stage"])
-        dt = positive_scalar(s["dt"], "dt")
-        pole = positive_scalar(s["pole"], "pole")
-        preferred = finite_scalar(s["preferred"], "preferred")
-        if not -math.pi <= preferred <= math.pi:
-            raise InputError(f"preferred: expected an arm angle in [-pi, pi] rad, got {preferred}")
-        strict = bool(s["strict"])
-        obstacle_timeout = positive_scalar(s["obstacle_timeout"], "obstacle_timeout")
-        max_range = positive_scalar(s["max_range"], "max_range")
-        mc = finite_scalar(s["min_confidence"], "min_confidence")
-        if not 0.0 <= mc < 1.0:
-            raise InputError(f"min_confidence: must be in [0, 1), got {mc}")
-        exact = {
-            "required_margin": positive_scalar(
-                s["required_margin"], "required_margin", allow_zero=True
-            ),
-            "joint_margin": positive_scalar(s["joint_margin"], "joint_margin", allow_zero=True),
-            "arc_tol": positive_scalar(s["arc_tol"], "arc_tol"),
-            "max_alpha_rate": (
-                math.inf
-                if s["max_alpha_rate"] is None
-                else positive_scalar(s["max_alpha_rate"], "max_alpha_rate")
-            ),
-            "max_alpha_accel": (
-                math.inf
-                if s["max_alpha_accel"] is None
-                else positive_scalar(s["max_alpha_accel"], "max_alpha_accel")
-            ),
-            "report_configs": bool(s["report_configs"]),
-            "target_inset": positive_scalar(s["target_inset"], "target_inset", allow_zero=True),
-            "lookahead": positive_scalar(s["lookahead"], "lookahead", allow_zero=True),
-            "singularity_margin": positive_scalar(
-                s["singularity_margin"], "singularity_margin", allow_zero=True
-            ),
-            "return_pole": (
-                None
-                if s["return_pole"] is None
-                else positive_scalar(s["return_pole"], "return_pole")
-            ),
-        }
-        init = (
-            preferred
-            if s["initial_alpha"] is None
-            else finite_scalar(s["initial_alpha"], "initial_alpha")
-        )
+        """Validate the settings ``s`` (:class:`AvoiderSettings`) and build the step's
+        parts (raises InputError naming the field)."""
+        st = AvoiderSettings.validated(s)
+        dt, config, strict = st.dt, st.config, st.strict
         arm: ArmAngleMethod
-        if method == "exact":
+        if st.method == "exact":
             arm = ExactMethod(
-                robot, safety, dt=dt, pole=pole, preferred=preferred, config=config,
-                strict=strict, max_range=max_range, **exact,
+                robot, st.safety, dt=dt, pole=st.pole, preferred=st.preferred, config=config,
+                strict=strict, max_range=st.max_range, **st.exact_options(),
             )  # fmt: skip
-        elif method == "paper":
-            arm = PaperMethod(preferred)
+        elif st.method == "paper":
+            arm = PaperMethod(st.preferred)
         else:
-            arm = HoldMethod(preferred)
+            arm = HoldMethod(st.preferred)
+        stage = st.hardware_stage
+        public = {name: getattr(st, name) for name in _PUBLIC}
         return {
-            "dt": dt, "pole": pole, "safety": safety, "method": method,
-            "preferred": preferred, "config": config, "strict": strict,
-            "obstacle_timeout": obstacle_timeout, "max_range": max_range,
-            "min_confidence": mc, "drop_origin": bool(s["drop_origin"]),
-            "speed_guard": bool(s["speed_guard"]), "whole_arm": bool(s["whole_arm"]),
-            "initial": init, **exact,
+            **public,
+            "initial": st.initial_alpha,
             "_arm": arm,
             "_inputs": InputReader(
-                dt, strict, obstacle_timeout, max_range, mc, bool(s["drop_origin"])
+                dt, strict, st.obstacle_timeout, st.max_range, st.min_confidence, st.drop_origin
             ),
             "_guard": SpeedGuard(robot, dt, config),
-            "hardware_stage": stage,
             "_accel": AccelGuard(robot, dt, config) if stage else None,
             "_stage": HardwareStage(robot, dt, arrive_in_cycle=True) if stage else None,
-            "_filter": CriticallyDampedFilter(pole, dt, init),
-            "_compensator": _compensator(s["latency"]),
-        }  # fmt: skip
+            "_filter": CriticallyDampedFilter(st.pole, dt, st.initial_alpha),
+            "_compensator": _compensator(st.latency),
+        }
 
     def _set(self, parts: dict, settings: dict) -> None:
         """Install validated parts; the public attributes mirror the settings."""
