@@ -4,10 +4,10 @@ Size: about 890 lines: one compilation unit of numba kernels that call each othe
 (arcs, joint-limit sinusoids, certified clearance), kept in one file so numba's cache
 and the source digest cover them together.
 
-Imported lazily by :mod:`elbowroom.safety.feasible` (``backend="numba"`` or ``"auto"``);
-importing this module imports numba, which
-``import elbowroom`` never does. The numpy code of :mod:`elbowroom.safety.feasible` is the
-reference; ``tests/test_fastarcs.py`` checks that both give the same arcs.
+Imported lazily by :mod:`elbowroom.safety.joint_limits`, :mod:`~elbowroom.safety.clearance`
+and :mod:`~elbowroom.safety.feasible` (``backend="numba"`` or ``"auto"``); importing this
+module imports numba, which ``import elbowroom`` never does. The numpy code of those three
+modules is the reference; ``tests/test_fastarcs.py`` checks that both give the same arcs.
 
 Every kernel is ``@njit(cache=True, error_model="numpy")`` without ``fastmath``
 (comparisons keep their IEEE meaning; a division by zero gives ``inf``/``nan`` as in
@@ -15,7 +15,7 @@ numpy, and every such value is guarded as in the reference) and takes plain floa
 tuples and C-contiguous float64 arrays.
 
 =================================  =================================================
-kernel                             reference (``elbowroom.safety.feasible``)
+kernel                             reference (``elbowroom.safety.*``)
 =================================  =================================================
 :func:`joint_arcs`                 ``_joint_sinusoids`` + ``_joint_arcs`` + the
                                    intersection of :func:`joint_limit_arcs`
@@ -63,12 +63,12 @@ import math
 import numpy as np
 
 from ..kinematics._ik_core import ELBOW_SINGULAR, REACH_TOL, SINGULAR_TOL, UNREACHABLE
-from ..safety.feasible import _DEN_TINY as DEN_TINY
-from ..safety.feasible import _N_COARSE, _SPLIT, CERT_SLACK
+from ..safety.clearance import _DEN_TINY as DEN_TINY
+from ..safety.clearance import _N_COARSE, _SPLIT, CERT_SLACK
 from ._jit import make_jit
 from .fastik import fk_core, ik_into
 
-#: The reference's 32-way grids as bit counts (feasible._N_COARSE, feasible._SPLIT).
+#: The reference's 32-way grids as bit counts (clearance._N_COARSE, clearance._SPLIT).
 COARSE_BITS = _N_COARSE.bit_length() - 1
 SPLIT_BITS = _SPLIT.bit_length() - 1
 
@@ -201,7 +201,7 @@ def _arc(start, end, out):
 
 @_jit
 def _superlevel(a, b, c, t, out):
-    """``feasible._superlevel``: {alpha : a sin + b cos + c >= t} into ``out``."""
+    """``joint_limits._superlevel``: {alpha : a sin + b cos + c >= t} into ``out``."""
     rho = math.hypot(a, b)
     if rho == 0.0:
         return _set_full(out) if c >= t else 0
@@ -217,7 +217,7 @@ def _superlevel(a, b, c, t, out):
 
 @_jit
 def _cos_band(ca, cb, cc, g, lo, hi, out, s1, s2):
-    """``feasible._cos_band``: q = g acos(c(alpha)) in [lo, hi]; scratch s1, s2."""
+    """``joint_limits._cos_band``: q = g acos(c(alpha)) in [lo, hi]; scratch s1, s2."""
     if g > 0:
         amin, amax = max(lo, 0.0), min(hi, PI)
     else:
@@ -238,7 +238,7 @@ def _cos_band(ca, cb, cc, g, lo, hi, out, s1, s2):
 
 @_jit
 def _angle_band(y, x, lo, hi, out, s1, s2):
-    """``feasible._angle_band``: atan2(Y, X) in [lo, hi]; ``y``, ``x`` (a, b, c) coefficients."""
+    """``joint_limits._angle_band``: atan2(Y, X) in [lo, hi]; ``y``, ``x``: (a, b, c)."""
     lo, hi = max(lo, -PI), min(hi, PI)
     if lo > hi:
         return 0
@@ -269,7 +269,7 @@ def _mm(a, b, out):
 
 @_jit
 def sinusoids(geom, f, config, sh, wr):
-    """``feasible._joint_sinusoids``: R3 and M as A sin + B cos + C.
+    """``joint_limits._joint_sinusoids``: R3 and M as A sin + B cos + C.
 
     ``f`` the flange pose (4, 4); writes ``sh``, ``wr`` (3, 3, 3) and returns
     ``(status, q4)`` (status the IK's at alpha = 0; nothing written if unreachable).
@@ -526,7 +526,7 @@ def _phi_at(t, a, b, c, c1, kd, s0, sd, length):
 
 @_jit
 def _cone_phi_min(s0, sd, ww, wd, dd, length, r0, r1):
-    """``feasible._cone_phi_min`` for one segment and cone.
+    """``clearance._cone_phi_min`` for one segment and cone.
 
     The same candidates; those the reference clips to 0 or 1 (outside the
     segment, or not finite) are the end points, evaluated once.
@@ -574,7 +574,7 @@ ALL_TERMS = 7
 
 @_jit
 def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
-    """The three terms of ``feasible._segment_phi`` (element ``k``, one arm angle).
+    """The three terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
 
     Only the terms whose bit is set in ``mask`` are written to ``out`` (3,);
     returns their minimum (``inf`` for an empty mask). ``el`` (K, 11): X0.E
@@ -609,14 +609,14 @@ def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
 
 @_jit
 def segment_phi(el, k, alpha, ew, l1, l2, r_min, r_max):
-    """``feasible._segment_phi`` of element ``k`` at one arm angle (all three terms)."""
+    """``clearance._segment_phi`` of element ``k`` at one arm angle (all three terms)."""
     out = np.empty(3)
     return _terms(el, k, alpha, ew, l1, l2, r_min, r_max, ALL_TERMS, out)
 
 
 @_jit
 def _circle(geom, f):
-    """``feasible._elbow_circle``: (ok, ps, pw, u, centre, radius, v0, w0)."""
+    """``clearance._elbow_circle``: (ok, ps, pw, u, centre, radius, v0, w0)."""
     d_bs, d_se, d_ew, d_wf = geom
     ps = np.array([0.0, 0.0, d_bs])
     pw = np.empty(3)
