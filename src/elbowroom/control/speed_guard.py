@@ -42,6 +42,11 @@ class SpeedGuard:
     def __init__(self, robot: Robot, dt: float, config: int) -> None:
         self.robot, self.dt, self.config = robot, dt, config
         self.last_q: np.ndarray | None = None
+        # The compiled IK (the same core as ik_scalar, bitwise equal results:
+        # tests/test_kernels.py), or None for the plain-float core.
+        from .._kernels import load
+
+        self._fastik = load("fastik")
 
     def continuous(self, q):
         """Joint angles unwrapped relative to the last command (the IK reports (-pi, pi]):
@@ -79,20 +84,27 @@ class SpeedGuard:
         last = self.last_q.tolist()
 
         def excess(qq):
-            qq = self.continuous(qq)
-            return max(abs(a - b) / v for a, b, v in zip(qq.tolist(), last, limit, strict=True))
+            values = qq.tolist() if type(qq) is np.ndarray else qq
+            worst = 0.0
+            for a, b, v in zip(values, last, limit, strict=True):
+                d = abs(a - b)
+                if not d <= math.pi:  # a turn to unwrap, or not finite: the general way
+                    return _excess(self.continuous(qq), last, limit)
+                e = d / v
+                worst = e if e > worst else worst
+            return worst
 
         if excess(q) <= 1.0:
             return alpha_f, q, status, False
-        geom, cfg = self.robot.geometry, self.config
+        ik = self._ik_function(rows)
         anchor = alpha_prev
-        q_lo, st_lo = _k.ik_scalar(geom, rows, anchor, cfg)
+        q_lo, st_lo = ik(anchor)
         if excess(q_lo) > 1.0:
             # Holding the arm angle is too fast for the new pose (near a shoulder or
             # wrist singularity a small change of alpha turns q1/q3 or q5/q7 quickly):
             # the admissible arm angle nearest the requested one within
             # SPEED_SEARCH, if any. If none, the pose itself asks for the speed.
-            anchor = self._anchor(rows, alpha_prev, alpha_f, excess)
+            anchor = self._anchor(rows, alpha_prev, alpha_f, excess, ik)
             if anchor is None:
                 # The pose itself asks for the speed: do not add to it by moving alpha.
                 if excess(q_lo) < excess(q):
@@ -102,17 +114,61 @@ class SpeedGuard:
         lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
         for _ in range(30):  # 2^-30 of the step: far below any joint resolution
             mid = 0.5 * (lo + hi)
-            qm, _ = _k.ik_scalar(geom, rows, anchor + mid * (alpha_f - anchor), cfg)
+            qm, _ = ik(anchor + mid * (alpha_f - anchor))
             if excess(qm) <= 1.0:
                 lo = mid
             else:
                 hi = mid
         alpha_lim = anchor + lo * (alpha_f - anchor)
         filt.replace_output(alpha_lim)
-        q_lim, st_lim = _k.ik_scalar(self.robot.geometry, rows, alpha_lim, self.config)
+        q_lim, st_lim = ik(alpha_lim)
         return alpha_lim, self.continuous(np.asarray(q_lim)), st_lim, True
 
-    def _anchor(self, rows, alpha_prev, alpha_f, excess):
+    def _ik_function(self, rows):
+        """``ik(alpha) -> (q (7,), status)`` at the flange pose ``rows`` (nested lists):
+        the compiled core when numba is there, else the plain-float one (same bits)."""
+        geom, cfg, fast = self.robot.geometry, self.config, self._fastik
+        if fast is None:
+            return lambda a: _k.ik_scalar(geom, rows, a, cfg)
+        flange = np.array(rows, dtype=np.float64)
+        kernel = fast.ik
+
+        def ik(a):
+            q, status = kernel(geom, flange, float(a), cfg)
+            return q, int(status)
+
+        ik.flange = flange  # for the batched scan of _anchor
+        return ik
+
+    def _scan(self, ik, cands, excess):
+        """``excess`` at every arm angle of ``cands`` (inf where unreachable)."""
+        fast = self._fastik
+        if fast is None or not hasattr(ik, "flange"):
+            scores = []
+            for a in cands:
+                qa, st = ik(a)
+                scores.append(math.inf if st == _k.IKStatus.UNREACHABLE else excess(qa))
+            return scores
+        n = len(cands)
+        q = np.empty((n, 7))
+        status = np.empty(n, dtype=np.int8)
+        fast.ik_batch(
+            self.robot.geometry, ik.flange.reshape(1, 16), np.zeros(n, dtype=np.int64),
+            np.array(cands, dtype=np.float64), np.full(n, self.config, dtype=np.int64), q,
+            status,
+        )  # fmt: skip
+        # The same divisions as excess (IEEE: elementwise equal); rows with a turn to
+        # unwrap or a non-finite entry go through excess itself.
+        d = np.abs(q - self.last_q)
+        plain = np.all(d <= math.pi, axis=1)
+        worst = np.max(d / (self.robot.max_speed * self.dt), axis=1).tolist()
+        return [
+            math.inf if status[i] == _k.IKStatus.UNREACHABLE
+            else (worst[i] if plain[i] else excess(q[i]))
+            for i in range(n)
+        ]  # fmt: skip
+
+    def _anchor(self, rows, alpha_prev, alpha_f, excess, ik=None):
         """An arm angle near ``alpha_prev`` at which the new pose is within the speed
         limits (the one nearest ``alpha_f``), or None.
 
@@ -120,15 +176,16 @@ class SpeedGuard:
         a golden-section refinement around the scan's least excess: near a shoulder
         singularity the admissible window is a few mrad wide.
         """
-        geom, cfg = self.robot.geometry, self.config
+        if ik is None:
+            ik = self._ik_function(rows)
 
         def score(a):
-            qa, st = _k.ik_scalar(geom, rows, a, cfg)
+            qa, st = ik(a)
             return math.inf if st == _k.IKStatus.UNREACHABLE else excess(qa)
 
         h = SPEED_SEARCH / SPEED_SEARCH_POINTS
         cands = [alpha_prev + h * k for k in range(-SPEED_SEARCH_POINTS, SPEED_SEARCH_POINTS + 1)]
-        scores = [score(a) for a in cands]
+        scores = self._scan(ik, cands, excess)
         ok = [a for a, e in zip(cands, scores, strict=True) if e <= 1.0]
         if ok:
             return min(ok, key=lambda a: abs(a - alpha_f))
@@ -151,3 +208,8 @@ class SpeedGuard:
                 d = lo + g * (hi - lo)
                 fd = score(d)
         return None
+
+
+def _excess(q, last, limit) -> float:
+    """Largest joint step of ``q`` (7,) from ``last`` as a share of ``limit`` (lists)."""
+    return max(abs(a - b) / v for a, b, v in zip(q.tolist(), last, limit, strict=True))
