@@ -149,7 +149,8 @@ class ExactMethod(ArmAngleMethod):
             # Also keep clear of where each element will be after `lookahead` seconds
             # at its current velocity: the elbow leaves before the arc closes on it.
             ahead = segs + (segs - prev) * (self.lookahead / self.dt)
-            near = np.all(np.abs(ahead) <= self.max_range, axis=(1, 2))
+            # (max over a flat view: the same test as np.all(..., axis=(1, 2)), cheaper)
+            near = np.abs(ahead).reshape(ahead.shape[0], 6).max(axis=1) <= self.max_range
             guard = np.concatenate([segs, ahead[near]])
             if radius is not None:
                 guard_radius = np.concatenate([radius, radius[near]])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _kernels as _kernel_package
 from .._checks import as_pose
 from ..errors import InputError, UnreachableError
 from .arcs import ArcSet
@@ -25,9 +26,7 @@ def _kernels(backend):
     ImportError
         For ``"numba"`` when numba cannot be imported.
     """
-    from .. import _kernels as kernels
-
-    return kernels.load("fastarcs", backend)
+    return _kernel_package.load("fastarcs", backend)
 
 
 def _fast_flange(robot, pose, config):
@@ -37,21 +36,32 @@ def _fast_flange(robot, pose, config):
     check of :meth:`Robot.ik_q` (no numpy calls); anything else through
     :func:`_check_robot_pose`, which raises with its messages or accepts.
     """
-    from .._kernels.fastik import pose_ok
-
     if (
         type(pose) is np.ndarray
         and pose.shape == (4, 4)
         and pose.dtype == np.float64
         and type(config) is int
         and 0 <= config <= 7
-        and pose_ok(np.ascontiguousarray(pose))
+        and _pose_ok()(np.ascontiguousarray(pose))
     ):
         flange = pose if robot._tool_inv is None else pose @ robot._tool_inv
     else:
         pose, config = _check_robot_pose(robot, pose, config)
         flange = robot._flange(pose)
     return np.ascontiguousarray(flange, dtype=np.float64), config
+
+
+def _pose_ok():
+    """The compiled pose check (imported on first use: it imports numba)."""
+    global _POSE_OK
+    if _POSE_OK is None:
+        from .._kernels.fastik import pose_ok
+
+        _POSE_OK = pose_ok
+    return _POSE_OK
+
+
+_POSE_OK = None
 
 
 def _unreachable(flange: np.ndarray) -> UnreachableError:

@@ -70,6 +70,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -114,6 +115,7 @@ _DEN_TINY = 1e-48
 _MAX_FAST_LEVELS = 11
 
 
+@functools.lru_cache(maxsize=64)  # called twice per feasible set with the same tol
 def _levels(tol: float) -> int:
     """32-way refinement levels of the branch and bound for resolution ``tol``, rad."""
     return max(0, math.ceil(math.log(TWO_PI / (_N_COARSE * 0.5 * tol)) / math.log(_SPLIT)))

@@ -273,24 +273,44 @@ def feasible_set(
     )  # fmt: skip
 
 
-def _fast_feasible(fa, robot, flange, config, safety, segs, margin, required, tol, radius=None):
+def _limits(robot, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower + margin, upper - margin) of ``robot``, rad, kept for the last robots seen.
+
+    A Robot is frozen and its limit arrays are read-only, so the pair can be reused.
+    """
+    key = (id(robot), margin)
+    hit = _LIMITS.get(key)
+    if hit is not None and hit[0] is robot:
+        return hit[1], hit[2]
     lo = np.asarray(robot.lower, dtype=float) + margin
     hi = np.asarray(robot.upper, dtype=float) - margin
+    if len(_LIMITS) >= _LIMITS_KEPT:
+        _LIMITS.clear()
+    _LIMITS[key] = (robot, lo, hi)
+    return lo, hi
+
+
+#: Robots (with joint margins) whose tightened limits :func:`_limits` keeps.
+_LIMITS_KEPT = 16
+_LIMITS: dict = {}
+
+
+def _fast_feasible(fa, robot, flange, config, safety, segs, margin, required, tol, radius=None):
+    lo, hi = _limits(robot, margin)
     status, iv, info = fa.feasible(
         robot.geometry, flange, config, lo, hi, segs, _zero_radius(segs, radius),
         safety.r_min + required, safety.r_max + required, _l_phi(robot, safety), _levels(tol),
     )  # fmt: skip
     if status == _k.IKStatus.UNREACHABLE:
         raise _unreachable(flange)
-    nj, nc, na, *rest = info.tolist()
     n_elem = segs.shape[0]
-    off, flags = rest[: n_elem + 1], rest[n_elem + 1 :]
+    nj, nc, na = info[:3].tolist()
+    off, flags = info[3 : n_elem + 4], info[n_elem + 4 :]
     e0 = nj + nc + na
-    elements = _Deferred(lambda: tuple(_split(iv[e0:], off)))
+    elements = _Deferred(lambda: tuple(_split(iv[e0:], off.tolist())))
     return _result(
         robot.geometry, flange, safety, segs, _arcset(iv[nj + nc : e0]), _arcset(iv[nj : nj + nc]),
-        _arcset(iv[:nj]), elements, np.array([f == 1 for f in flags], dtype=bool),
-        np.array([f != 2 for f in flags], dtype=bool), radius,
+        _arcset(iv[:nj]), elements, flags == 1, flags != 2, radius,
     )  # fmt: skip
 
 
