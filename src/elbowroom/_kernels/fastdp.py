@@ -60,11 +60,27 @@ def viterbi(cost, q, limit, start, offsets, speed_weight):  # pragma: no cover -
 
 
 @_jit
+def _wrapped(x, two_pi):
+    """``(x + pi) % two_pi - pi`` (the reference's wrap to [-pi, pi)), bit for bit: the
+    modulo of a value already in [0, two_pi) is that value, so only others pay for it."""
+    t = x + np.pi
+    if 0.0 <= t < two_pi:
+        return t - np.pi
+    return t % two_pi - np.pi
+
+
+@_jit
 def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - compiled
     """The exact method's preview check (``Avoider._viable``): per grid angle, True if
     it is reachable from ``q_last`` within ``first_lim`` and a chain of grid angles from
     it follows every later horizon point within ``step_lim`` (joint differences wrapped
-    to (-pi, pi])."""
+    to (-pi, pi]).
+
+    The successors of grid angle ``i`` are searched outwards from ``i`` (``i``,
+    ``i + 1``, ``i - 1``, ...): the joints move continuously with the arm angle, so a
+    reachable one is usually next to it; "some successor is reachable" does not depend
+    on the order, so the result is the same as a scan from 0.
+    """
     n_h, g, n_j = qg.shape
     two_pi = 2.0 * np.pi
     viable = valid[n_h - 1].copy()
@@ -73,12 +89,13 @@ def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - 
         for i in range(g):
             hit = False
             if valid[h, i]:
-                for j in range(g):
-                    if not viable[j]:
+                for r in range(2 * g - 1):
+                    j = i + (r + 1) // 2 if r % 2 == 1 else i - r // 2
+                    if j < 0 or j >= g or not viable[j]:
                         continue
                     ok = True
                     for k in range(n_j):
-                        d = (qg[h + 1, j, k] - qg[h, i, k] + np.pi) % two_pi - np.pi
+                        d = _wrapped(qg[h + 1, j, k] - qg[h, i, k], two_pi)
                         if abs(d) > step_lim[k]:
                             ok = False
                             break
@@ -92,7 +109,7 @@ def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - 
         ok = viable[i]
         if ok:
             for k in range(n_j):
-                d = (qg[0, i, k] - q_last[k] + np.pi) % two_pi - np.pi
+                d = _wrapped(qg[0, i, k] - q_last[k], two_pi)
                 if abs(d) > first_lim[k]:
                     ok = False
                     break

@@ -391,14 +391,13 @@ class ExactMethod(ArmAngleMethod):
         """
         pts, spacing = ahead
         geom, cfg = self.robot.geometry, self.config
-        cfgs = np.full(1, cfg)
-        q_here, st = _k.ik_vectorized(geom, pts, np.full(len(pts), alpha_prev), cfgs)
-        ok = st != _k.IKStatus.UNREACHABLE
-        if not ok.any() or np.min(np.abs(q_here[ok][:, [1, 5]])) >= PREVIEW_WATCH:
+        q_here, st = _grid_ik(geom, pts, np.full(1, alpha_prev), cfg)
+        ok = st[:, 0] != _k.IKStatus.UNREACHABLE
+        if not ok.any() or np.min(np.abs(q_here[ok, 0][:, [1, 5]])) >= PREVIEW_WATCH:
             return None
         alphas = alpha_prev + np.linspace(-PREVIEW_WIDTH, PREVIEW_WIDTH, PREVIEW_GRID)
         poses = np.concatenate([np.asarray(flange, dtype=float)[None], pts])
-        qg, sg = _k.ik_vectorized(geom, poses[:, None], alphas[None, :], cfgs)
+        qg, sg = _grid_ik(geom, poses, alphas, cfg)
         valid = sg != _k.IKStatus.UNREACHABLE
         qg = np.where(valid[..., None], qg, 0.0)
         step_lim = self.robot.max_speed * spacing
@@ -413,6 +412,26 @@ class ExactMethod(ArmAngleMethod):
         if cand[j] and here[j] <= 0.5 * (alphas[1] - alphas[0]):
             return None
         return float(alphas[i])
+
+
+def _grid_ik(geom, flanges, alphas, config):
+    """The IK of every flange pose (n, 4, 4) at every arm angle (m,): q (n, m, 7), rad,
+    and status (n, m); the compiled core when numba is there (the plain-float core's
+    bits, tests/test_kernels.py), else the vectorized numpy one."""
+    from .._kernels import load
+
+    kern = load("fastik")
+    n, m = flanges.shape[0], alphas.shape[0]
+    if kern is None:
+        return _k.ik_vectorized(geom, flanges[:, None], alphas[None, :], np.full(1, config))
+    q = np.empty((n * m, 7))
+    status = np.empty(n * m, dtype=np.int8)
+    kern.ik_batch(
+        geom, np.ascontiguousarray(flanges, dtype=np.float64).reshape(n, 16),
+        np.repeat(np.arange(n, dtype=np.int64), m), np.tile(np.asarray(alphas, dtype=float), n),
+        np.full(n * m, config, dtype=np.int64), q, status,
+    )  # fmt: skip
+    return q.reshape(n, m, 7), status.reshape(n, m)
 
 
 def _viable_first_numpy(qg, valid, step_lim, q_last, first_lim):
