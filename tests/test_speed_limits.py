@@ -80,3 +80,49 @@ def test_catch_up_reaches_the_pose_and_then_tracks_it():
     assert "catching_up" in results[0].flags and not results[0].ok
     assert results[-1].ok and "catching_up" not in results[-1].flags
     assert np.allclose(ROBOT.fk(results[-1].q), far, atol=1e-12)
+
+
+def _guard():
+    from elbowroom.control.speed_guard import SpeedGuard
+
+    robot = Robot.iiwa7()
+    guard = SpeedGuard(robot, 0.01, 2)
+    guard.last_q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0])
+    return robot, guard
+
+
+def test_guard_plain_float_checks_match_the_numpy_reference():
+    """The step's plain-float checks (unwrap, speed, position limits) against numpy's
+    expressions of the same rules, on random commands near and across every bound."""
+    robot, guard = _guard()
+    rng = np.random.default_rng(7)
+    lim = robot.max_speed * guard.dt
+    for _ in range(2000):
+        q = guard.last_q + rng.choice([0.5, 1.0, 1.02, 3.5, 7.0]) * lim * rng.uniform(-1, 1, 7)
+        jump = q - guard.last_q
+        unwrapped = np.where(np.abs(jump) > np.pi, q - 2 * np.pi * np.round(jump / (2 * np.pi)), q)
+        assert np.array_equal(guard.continuous(q), unwrapped)
+        assert guard.within(q) == bool(np.all(np.abs(unwrapped - guard.last_q) <= lim))
+        inside = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
+        assert guard.inside_position_limits(q) == inside
+
+
+def test_guard_checks_of_a_nan_command():
+    _, guard = _guard()
+    q = guard.last_q.copy()
+    q[3] = np.nan
+    assert np.array_equal(guard.continuous(q), q, equal_nan=True)  # not unwrapped
+    assert not guard.within(q)
+    assert not guard.inside_position_limits(q)
+    guard.last_q = None
+    assert guard.continuous(q) is not None and guard.last_q is None
+
+
+def test_guard_unwraps_a_joint_that_passed_pi():
+    _, guard = _guard()
+    q = guard.last_q.copy()
+    q[6] = guard.last_q[6] + 2.0 * np.pi - 0.01  # the IK reported the other side of +-pi
+    out = guard.continuous(q)
+    assert out[6] == pytest.approx(guard.last_q[6] - 0.01, abs=1e-12)
+    assert np.array_equal(np.delete(out, 6), np.delete(q, 6))
+    assert not guard.within(q + 1.0)  # every joint one radian away: too fast
