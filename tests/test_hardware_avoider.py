@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from elbowroom import Avoider, Robot, SafetyVolume, paper_experiment, run
 from elbowroom.control.accel_guard import ACCEL_FRACTION, AccelGuard
+from elbowroom.control.exact import ACCEL_PLAN_FRACTION, ExactMethod, _brake_step
 from elbowroom.control.hardware import limit_excess
 from elbowroom.errors import ConfigError, InputError
 from elbowroom.experiments.randomized import (
@@ -25,6 +26,7 @@ from elbowroom.experiments.randomized import (
     scenario_seed,
 )
 from elbowroom.experiments.simulation import RunRecord, command_derivatives
+from elbowroom.safety.feasible import alpha_rate_bound
 
 ROBOT = Robot.iiwa7()
 SV = SafetyVolume(0.1, 0.2)
@@ -38,6 +40,11 @@ FD_REL = 1e-6
 MARGIN_SLACK = 1e-4
 #: Random scenarios of the evaluation checked for every method.
 N_RANDOM = 20
+#: Rounding of closed-form values.
+EXACT = 1e-12
+#: Worst margin (m) of the fast sweeping obstacle with the exact method's acceleration
+#: plan: measured -0.025 m with it, -0.131 m without (the guard alone).
+SWEEP_WORST = -0.06
 
 
 def _within(q, dt, robot=ROBOT, skip=()):
@@ -258,3 +265,80 @@ def test_command_derivatives_hand_computed():
     assert jerk[:, 0].tolist() == [0.0, 0.0, 0.0, 0.0, 0.0]
     qd, qdd, jerk = command_derivatives(q, 0.5)
     assert qdd[4, 0] == 8.0
+
+
+# ------------------------------------------------------------------------- planning
+
+
+def test_brake_step_hand_computed():
+    """Steps shrinking by dv stop within the distance: from 3 dv, 3 + 2 + 1 = 6 dv."""
+    assert _brake_step(6.0, 1.0) == pytest.approx(3.0, abs=EXACT)
+    assert _brake_step(0.0, 1.0) == 0.0
+    assert _brake_step(6e-3, 1e-3) == pytest.approx(3e-3, abs=EXACT)
+
+
+def _exact_method(plan):
+    return ExactMethod(
+        ROBOT, SV, dt=DT, pole=5.0, preferred=0.0, config=2, strict=False, max_range=3.0,
+        required_margin=0.03, joint_margin=0.0, arc_tol=1e-4, max_alpha_rate=float("inf"),
+        max_alpha_accel=float("inf"), report_configs=False, target_inset=0.1, lookahead=0.2,
+        singularity_margin=0.1, return_pole=0.2, plan_acceleration=plan,
+    )  # fmt: skip
+
+
+def test_plan_step_brakes_before_an_arc_end_and_leaves_a_closing_one():
+    """Hand-checked against the plan's rules at POSE: a step at the rate limit towards
+    a fixed arc end 0.01 rad away shrinks to what can still stop there; an arc end that
+    closes by 0.02 rad per step on an elbow at rest 0.02 rad away moves the elbow away
+    before it arrives, by at most the acceleration's share of a step."""
+    m = _exact_method(True)
+    flange = ROBOT._flange(POSE)
+    acc = ACCEL_PLAN_FRACTION * alpha_rate_bound(m._accel_robot[0], flange, 0.0, 2)
+    dv = acc * DT * DT
+    lim = 0.05
+    # moving up at lim, an arc end 0.01 rad ahead: brake (never past the end)
+    s = m._plan_step(flange, 0.0, -lim, lim, -1.0, 0.01, lim)
+    assert s == pytest.approx(max(_brake_step(0.01, dv), lim - dv), abs=EXACT)
+    assert s < lim
+    # at rest, the upper end 0.02 rad away closing by 0.02 rad per step: move away now,
+    # so as to be able to match the end's speed before it arrives
+    m.reset()
+    m._plan_step(flange, 0.0, 0.0, 0.0, -1.0, 0.04, lim)  # remembers the bounds
+    s = m._plan_step(flange, 0.0, 0.0, 0.0, -1.0, 0.02, lim)
+    assert s == pytest.approx(-0.02 + _brake_step(0.02, dv), abs=EXACT)
+    assert -dv <= s < 0.0  # away, within the acceleration bound
+    # without the plan the same call is never made: plan_acceleration is off by default
+    assert _exact_method(False).plan_acceleration is False
+
+
+def test_exact_with_the_stage_leaves_a_sweeping_obstacle_early():
+    """tests/test_exact.py's sweeping obstacle, faster (0.33 m/s towards the elbow) with
+    the stage on: the method plans with the acceleration limits and starts the escape
+    before the obstacle arrives; without the plan (the escape starting at the closing
+    arc end, the acceleration guard clipping it) the margin fell to -0.131 m over 21
+    steps, with it to -0.025 m over 9 (measured)."""
+    q0 = ROBOT.ik(POSE, 0.0).q
+    ps, pe, pw, _ = ROBOT.key_points(q0)
+    n = np.cross(pe - ps, pw - pe)
+    n /= np.linalg.norm(n)
+
+    def sweep(plan):
+        av = Avoider(ROBOT, DT, 5.0, SV, "exact")
+        av._arm.plan_acceleration = plan
+        out = [av.step(POSE, (pe + (0.6 - 0.02 * i) * n)[None]) for i in range(50)]
+        _within([r.q for r in out], DT, skip=[i for i, r in enumerate(out)
+                                               if "hardware_fallback" in r.flags])  # fmt: skip
+        return np.array([r.margin for r in out])
+
+    planned, unplanned = sweep(True), sweep(False)
+    assert planned.min() > SWEEP_WORST  # fails without the plan (unplanned.min() -0.131)
+    assert unplanned.min() < SWEEP_WORST  # the case does test the plan
+    assert np.sum(planned < 0) < np.sum(unplanned < 0)
+
+
+def test_plan_is_on_with_the_stage_only():
+    assert Avoider(ROBOT, DT, 5.0, SV, "exact")._arm.plan_acceleration is True
+    free = Avoider(ROBOT, DT, 5.0, SV, "exact", hardware_stage=False)
+    assert free._arm.plan_acceleration is False
+    free.configure(hardware_stage=True)
+    assert free._arm.plan_acceleration is True

@@ -332,7 +332,7 @@ class Avoider:
         if method == "exact":
             arm = ExactMethod(
                 robot, safety, dt=dt, pole=pole, preferred=preferred, config=config,
-                strict=strict, max_range=max_range, **exact,
+                strict=strict, max_range=max_range, plan_acceleration=stage, **exact,
             )  # fmt: skip
         elif method == "paper":
             arm = PaperMethod(preferred)

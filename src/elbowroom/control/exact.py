@@ -33,7 +33,7 @@ from .._checks import as_float_array
 from .._kernels import fastgeom as _fastgeom
 from ..errors import InputError
 from ..kinematics import closed_form as _k
-from ..kinematics.robot import Robot
+from ..kinematics.robot import MAX_JOINT_SPEED, MIN_JOINT_SPEED, Robot
 from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
     alpha_rate_bound,
@@ -79,6 +79,15 @@ PREVIEW_GRID = 61
 #: spread over the joint-limit arcs are tried for the best margin (2.5 deg apart on a
 #: full circle: the margin changes by at most ~13 mm between them at 0.3 m).
 BEST_MARGIN_GRID = 144
+#: With the hardware stage (``plan_acceleration``): share of the arm-angle acceleration
+#: the joint acceleration limits allow at the current pose
+#: (:math:`\min_j a_{max,j} / |\partial q_j/\partial\alpha|`) that the exact method plans
+#: its braking and its escapes with; the rest is the pose's own joint acceleration and
+#: the acceleration guard's (control/accel_guard.py, ACCEL_FRACTION 0.8) rounding.
+ACCEL_PLAN_FRACTION = 0.5
+#: A closing arc end moving more than this many rate-limited steps in one step has
+#: jumped (arcs split or merged), not moved: its speed is not used for the plan.
+ARC_END_JUMP = 3.0
 
 
 class ExactMethod(ArmAngleMethod):
@@ -112,8 +121,13 @@ class ExactMethod(ArmAngleMethod):
         lookahead: float,
         singularity_margin: float,
         return_pole: float | None,
+        plan_acceleration: bool = False,
     ) -> None:
         self.robot, self.safety, self.dt, self.pole = robot, safety, dt, pole
+        #: Plan with the joint acceleration limits (the hardware stage is on).
+        self.plan_acceleration = bool(plan_acceleration)
+        if self.plan_acceleration:
+            self._accel_robot = _limits_as_speed(robot, robot.max_acceleration)
         self.preferred, self.config, self.strict, self.max_range = (
             preferred, config, strict, max_range
         )  # fmt: skip
@@ -129,11 +143,14 @@ class ExactMethod(ArmAngleMethod):
 
     def reset(self) -> None:
         self._prev_segs: np.ndarray | None = None
+        #: The last step's arc-end bounds (lower, upper) on the unwrapped arm angle.
+        self._prev_bounds: tuple[float, float] | None = None
         #: The last command (set by the avoider), the preview's starting point.
         self.last_q: np.ndarray | None = None
 
     def adopt(self, other: ArmAngleMethod) -> None:
         self._prev_segs = getattr(other, "_prev_segs", None)
+        self._prev_bounds = getattr(other, "_prev_bounds", None)
         self.last_q = getattr(other, "last_q", None)
 
     def step(self, ctx: StepContext, filt: CriticallyDampedFilter) -> MethodOutput:
@@ -248,6 +265,8 @@ class ExactMethod(ArmAngleMethod):
         )
         lim = rate * self.dt
         step = min(max(y_c - alpha_prev, -lim), lim)
+        if self.plan_acceleration:
+            step = self._plan_step(pose, alpha_prev, alpha_prev2, step, lower, upper, lim)
         if math.isfinite(self.max_alpha_accel):
             prev_step = alpha_prev - alpha_prev2
             dv = self.max_alpha_accel * self.dt * self.dt
@@ -255,7 +274,12 @@ class ExactMethod(ArmAngleMethod):
         if alpha_prev + step != y_c:
             flags.append("rate_limited")
         alpha_f = alpha_prev + step
-        if escaping and arcs.contains(alpha_f) and not math.isfinite(self.max_alpha_accel):
+        if (
+            escaping
+            and arcs.contains(alpha_f)
+            and not math.isfinite(self.max_alpha_accel)
+            and not self.plan_acceleration
+        ):
             # Back inside: the filter starts from rest at the command, so the escape's
             # speed does not carry the elbow past the target into the next obstacle
             # (not with an acceleration limit, which the stop would break).
@@ -272,6 +296,54 @@ class ExactMethod(ArmAngleMethod):
         return MethodOutput(
             goal, alpha_f, feasible, avoiding, 0.0, SOLID_NONE, pe, offending, alternatives
         )
+
+    def _plan_step(self, pose, alpha_prev, alpha_prev2, step, lower, upper, lim):
+        r"""The arm-angle step within the acceleration the joints allow (``plan_acceleration``).
+
+        With :math:`a` = ACCEL_PLAN_FRACTION times the arm-angle acceleration the joint
+        acceleration limits allow at this pose (:func:`alpha_rate_bound` of the
+        accelerations), :math:`\delta = a\,\Delta t^2` the change of the step it allows
+        per sample, and :math:`D` the distance to an end of the arc the elbow is in
+        (``lower``, ``upper``), the step :math:`s` keeps room to stop before that end,
+        moving with it where it closes on the elbow (its speed :math:`\dot u\Delta t`
+        from the last step's bounds):
+
+        .. math::
+
+            s \le \dot u\Delta t + b(D), \qquad
+            b(D) = \delta\left(\sqrt{2D/\delta + 1/4} - 1/2\right),
+
+        (the largest step from which steps shrinking by :math:`\delta` stop within
+        :math:`D`), the mirror image at ``lower``, and then changes by at most
+        :math:`\delta` from the last step: the elbow starts its escape from a closing end
+        early enough to leave at the end's speed, and brakes before it arrives,
+        instead of jumping to the rate limit when the end reaches it.
+        """
+        prev_step = alpha_prev - alpha_prev2
+        bounds, self._prev_bounds = self._prev_bounds, (lower, upper)
+        acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
+        if not math.isfinite(acc) or acc <= 0.0:
+            return step  # alpha moves no joint (or a singularity): nothing to plan with
+        dv = ACCEL_PLAN_FRACTION * acc * self.dt * self.dt
+        hi, lo = math.inf, -math.inf
+        jump = ARC_END_JUMP * lim
+        if math.isfinite(upper):
+            u_step = 0.0
+            if bounds is not None and math.isfinite(bounds[1]):
+                u_step = upper - bounds[1]
+                u_step = min(u_step, 0.0) if abs(u_step) <= jump else 0.0
+            hi = u_step + _brake_step(max(upper - alpha_prev, 0.0), dv)
+        if math.isfinite(lower):
+            l_step = 0.0
+            if bounds is not None and math.isfinite(bounds[0]):
+                l_step = lower - bounds[0]
+                l_step = max(l_step, 0.0) if abs(l_step) <= jump else 0.0
+            lo = l_step - _brake_step(max(alpha_prev - lower, 0.0), dv)
+        if lo > hi:  # both ends close faster than the elbow can keep from both
+            lo = hi = 0.5 * (lo + hi)
+        step = min(max(step, lo), hi)
+        step = min(max(step, -lim), lim)
+        return min(max(step, prev_step - dv), prev_step + dv)
 
     def _best_margin_angle(self, flange, segs, arcs, alpha_prev):
         """The arm angle in ``arcs`` with the largest smallest margin of ``segs``
@@ -435,6 +507,31 @@ def _viable_first(qg, valid, step_lim, q_last, first_lim):
         return _viable_first_numpy(qg, valid, step_lim, q_last, first_lim)
     c = np.ascontiguousarray
     return kern.viable_first(c(qg), c(valid), c(step_lim), c(q_last), c(first_lim, dtype=float))
+
+
+def _bound(scaled, pose, alpha, config) -> float:
+    """``alpha_rate_bound`` of a (robot, scale) of :func:`_limits_as_speed`, times scale."""
+    robot, scale = scaled
+    return scale * alpha_rate_bound(robot, pose, alpha, config)
+
+
+def _brake_step(distance: float, dv: float) -> float:
+    """The largest step from which steps shrinking by ``dv`` each stop within
+    ``distance`` (both >= 0, rad): s + (s - dv) + ... ~ s^2 / (2 dv) + s / 2."""
+    return dv * (math.sqrt(2.0 * distance / dv + 0.25) - 0.5)
+
+
+def _limits_as_speed(robot: Robot, limits) -> tuple[Robot, float]:
+    """The robot with ``limits`` (shape (7,), e.g. its acceleration limits) as speed
+    limits, divided by a scale that fits them into the speed range Robot accepts:
+    ``scale * alpha_rate_bound(robot, ...)`` is the arm-angle acceleration (or jerk)
+    those joint limits allow. Returns (robot, scale)."""
+    limits = np.asarray(limits, dtype=float)
+    scale = max(1.0, float(np.max(limits)) / MAX_JOINT_SPEED)
+    speed = np.maximum(limits / scale, MIN_JOINT_SPEED)
+    return Robot(robot.name, robot.d_bs, robot.d_se, robot.d_ew, robot.d_wf, robot.lower,
+                 robot.upper, speed, robot.tool, robot.max_acceleration,
+                 robot.max_jerk, robot.payload), scale  # fmt: skip
 
 
 def _singularity_guarded(robot: Robot, config: int, margin: float) -> Robot:
