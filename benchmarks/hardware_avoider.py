@@ -13,6 +13,12 @@ timed with ``perf_counter_ns`` around their calls, beside ssik's seeded IK
 (``iiwa7_ik``, ``max_solutions=1``, seeded with the last command) solved on the same
 pose in the same loop. Last, the 1 kHz PyBullet replay's flange tracking of the paper
 experiment's exact commands with and without the stage (``validation.dynamic``).
+
+``--bound N``: the price's measured bound on the first N scenarios instead
+(:func:`hindsight_shares`): the fewest negative-margin samples of any arm-angle path
+in hindsight (the whole future known) on a grid, with the joint speed limits alone
+and with the joint acceleration limits too; the difference is what the acceleration
+limits cost a path that knows the future.
 """
 
 from __future__ import annotations
@@ -46,6 +52,89 @@ def _row(name, rec, robot):
         flush=True,
     )
     return ex.acceleration.max(), ex.jerk.max(), float(np.mean(rec.margin < 0))
+
+
+#: Grid of the hindsight bound (0.5 deg): the acceleration the iiwa's joints allow the
+#: arm angle (median 7 rad/s^2 on the evaluation's scenarios) changes the step by
+#: 0.025 rad = 2.9 cells per 60 ms sample.
+BOUND_GRID = 720
+#: Largest arm-angle rate of the bound's paths, rad/s (oracles.HINDSIGHT_RATE).
+BOUND_RATE = 7.0
+
+
+def hindsight_shares(scenario, grid=BOUND_GRID, accel_scale=1.0):
+    r"""Negative-margin shares of the best hindsight paths, with and without the
+    acceleration limits: (share_speed, share_accel).
+
+    A dynamic program over states (arm angle on ``grid`` cells, velocity in cells per
+    sample): from arm angle :math:`\alpha_i` at sample n the step :math:`k` (cells) is
+    admissible where :math:`|k|\,h \le \dot\alpha_{max}(\alpha_i)\,\Delta t` (the joint
+    speed limits through :math:`\partial q/\partial\alpha` at the pose,
+    :func:`~elbowroom.safety.feasible.alpha_rate_bound`) and, with the acceleration
+    limits, where it differs from the last step by at most
+    :math:`\lceil \ddot\alpha_{max}(\alpha_i)\,\Delta t^2 / h\rceil` cells (the joint
+    acceleration limits the same way; rounded up, so that the bound's path may
+    accelerate a little more than the robot: the price it shows is not overstated).
+    The pose's own joint motion is not counted against the limits (for both paths
+    alike). Cost: negative-margin samples, then the summed depth, outside the joint
+    limits above both (as :func:`~elbowroom.experiments.oracles.hindsight`). The path
+    starts at rest at the preferred arm angle. ``accel_scale`` scales the acceleration
+    limits (0: the path never leaves its start, the ``none`` method's arm angle).
+    """
+    from elbowroom.control.exact import _limits_as_speed
+    from elbowroom.experiments.oracles import grid_data
+    from elbowroom.safety.feasible import alpha_rate_bound
+
+    n, dt, robot = scenario.n_steps, scenario.dt, scenario.robot
+    h = 2.0 * np.pi / grid
+    base = np.linspace(-np.pi, np.pi, grid, endpoint=False)
+    margin, valid, _ = grid_data(scenario, grid)
+    depth = np.maximum(0.0, -margin)
+    cost = (margin < 0.0) + depth / (n * (float(depth.max()) + 1.0)) + (n + 1.0) * ~valid
+    flanges = robot._flange(scenario.poses)
+    acc_robot = _limits_as_speed(robot, robot.max_acceleration)
+    rate = np.empty((n, grid))
+    acc = np.empty((n, grid))
+    for t in range(n):
+        rate[t] = alpha_rate_bound(robot, flanges[t], base, scenario.config)
+        acc[t] = acc_robot[1] * alpha_rate_bound(acc_robot[0], flanges[t], base, scenario.config)
+    kmax = int(np.ceil(BOUND_RATE * dt / h))
+    kcap = np.floor(np.minimum(np.nan_to_num(rate, posinf=BOUND_RATE), BOUND_RATE) * dt / h)
+    acells = np.ceil(accel_scale * np.nan_to_num(acc, posinf=1e9) * dt * dt / h)
+    acells = np.minimum(acells, 2 * kmax).astype(int)
+    ks = np.arange(-kmax, kmax + 1)
+    start = int(np.argmin(np.abs(np.angle(np.exp(1j * (base - scenario.preferred))))))
+    depart = (np.arange(grid)[:, None] - ks[None, :]) % grid
+    out = []
+    for limited in (False, True):
+        v = np.full((grid, ks.size), np.inf)
+        v[start, kmax] = cost[0, start]
+        for t in range(1, n):
+            if limited:
+                # w[i, k]: best value at cell i arriving with any step within the
+                # acceleration of cell i from step k (sliding minimum over k).
+                a_here = acells[t - 1]
+                w = np.full_like(v, np.inf)
+                run = v.copy()
+                for a in range(int(a_here.max()) + 1):
+                    if a:
+                        up = np.full_like(v, np.inf)
+                        up[:, :-a] = v[:, a:]
+                        dn = np.full_like(v, np.inf)
+                        dn[:, a:] = v[:, :-a]
+                        run = np.minimum(run, np.minimum(up, dn))
+                    w = np.where((a_here == a)[:, None], run, w)
+            else:
+                w = np.broadcast_to(v.min(axis=1, keepdims=True), v.shape)
+            new = np.empty_like(v)
+            for j, k in enumerate(ks):
+                new[:, j] = np.roll(w[:, j], k)  # from cell i - k with step k
+            # the step k from cell i - k within that cell's rate bound
+            ok = np.abs(ks)[None, :] <= kcap[t - 1][depart]
+            new = np.where(ok, new, np.inf)
+            v = new + cost[t][:, None]
+        out.append(float(np.floor(v.min())) / n)
+    return out[0], out[1]
 
 
 def _cost(scenario, passes):
@@ -95,6 +184,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", type=int, default=10)
     ap.add_argument("--passes", type=int, default=3)
     ap.add_argument("--no-dynamic", action="store_true")
+    ap.add_argument("--bound", type=int, default=0, metavar="N",
+                    help="the hindsight bound of the price on N scenarios instead")  # fmt: skip
     args = ap.parse_args(argv)
     from elbowroom import paper_experiment, run
     from elbowroom.experiments.randomized import (
@@ -104,6 +195,18 @@ def main(argv=None) -> int:
         scenario_seed,
     )
 
+    if args.bound:
+        shares = []
+        for i, child in enumerate(scenario_seed(0).spawn(args.bound)):
+            rsc = random_scenario(child, DEFAULT_SAMPLES, DEFAULT_DT)
+            shares.append(hindsight_shares(rsc))
+            print(f"  scenario {i}: hindsight negative-margin share, speed limits"
+                  f" {100 * shares[-1][0]:5.2f} %, with the acceleration limits"
+                  f" {100 * shares[-1][1]:5.2f} %", flush=True)  # fmt: skip
+        s = 100 * np.mean(shares, axis=0)
+        print(f"hindsight over {args.bound} scenarios: speed limits {s[0]:.2f} %,"
+              f" acceleration limits too {s[1]:.2f} %, price {s[1] - s[0]:.2f} pp")  # fmt: skip
+        return 0
     sc = paper_experiment()
     print("paper experiment, exact")
     recs = {}

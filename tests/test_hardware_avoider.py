@@ -9,6 +9,9 @@ limits); the acceleration guard flags the arm angles it changes.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -45,6 +48,8 @@ EXACT = 1e-12
 #: Worst margin (m) of the fast sweeping obstacle with the exact method's acceleration
 #: plan: measured -0.025 m with it, -0.131 m without (the guard alone).
 SWEEP_WORST = -0.06
+#: Samples of the hindsight bound's test scenario (scenario 3 of the evaluation, 3.6 s).
+BOUND_SAMPLES = 60
 
 
 def _within(q, dt, robot=ROBOT, skip=()):
@@ -342,3 +347,22 @@ def test_plan_is_on_with_the_stage_only():
     assert free._arm.plan_acceleration is False
     free.configure(hardware_stage=True)
     assert free._arm.plan_acceleration is True
+
+
+def test_hindsight_bound_of_the_price():
+    """The benchmark's hindsight bound (benchmarks/hardware_avoider.py --bound): with
+    no acceleration at all the path never leaves the preferred arm angle (the ``none``
+    method's margins, independently computed by ``run``); with the acceleration limits
+    it is never better than with the speed limits alone."""
+    root = str(Path(__file__).resolve().parents[1])
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    from benchmarks.hardware_avoider import hindsight_shares
+
+    sc = random_scenario(scenario_seed(0).spawn(4)[3], BOUND_SAMPLES, DEFAULT_DT)
+    held = np.mean(run(sc, "none", hardware_stage=False).margin < 0.0)
+    speed, still = hindsight_shares(sc, accel_scale=0.0)
+    assert still == pytest.approx(held, abs=EXACT)
+    assert speed < still  # this scenario needs the arm angle to move
+    speed1, accel1 = hindsight_shares(sc)
+    assert speed1 == speed and speed <= accel1 <= still
