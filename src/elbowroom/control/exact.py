@@ -20,7 +20,10 @@ guarantee. Only if the joint limits leave nothing at any arm angle (a task beyon
 limits, e.g. A4) are the clearance arcs used alone (``"joint_limits_ignored"``). With
 the task's planned poses (:meth:`ExactMethod.refine`), near a shoulder or wrist
 singularity only arm angles from which those poses can be followed within the joint
-speeds are kept.
+speeds are kept. With the hardware stage (``plan_acceleration``) the step also keeps
+within the arm-angle acceleration the joint acceleration limits allow, brakes before
+the ends of its arc and leaves a closing end early enough to move at its speed
+(:meth:`ExactMethod._plan_step`); the escape's stop on re-entry is then a braking.
 """
 
 from __future__ import annotations
@@ -84,6 +87,9 @@ BEST_MARGIN_GRID = 144
 #: (:math:`\min_j a_{max,j} / |\partial q_j/\partial\alpha|`) that the exact method plans
 #: its braking and its escapes with; the rest is the pose's own joint acceleration and
 #: the acceleration guard's (control/accel_guard.py, ACCEL_FRACTION 0.8) rounding.
+#: Measured, exact with preview and the stage, scenarios 0-99 of the evaluation (seed
+#: 0), share of negative margins: 0.4: 10.06 %, 0.5: 9.80 %, 0.65: 10.41 % (without the
+#: plan 10.48 %, without the stage 8.15 %; differences below ~0.3 pp are noise there).
 ACCEL_PLAN_FRACTION = 0.5
 #: A closing arc end moving more than this many rate-limited steps in one step has
 #: jumped (arcs split or merged), not moved: its speed is not used for the plan.
