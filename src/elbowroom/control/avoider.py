@@ -279,7 +279,8 @@ class Avoider:
         if st.method == "exact":
             arm = ExactMethod(
                 robot, st.safety, dt=dt, pole=st.pole, preferred=st.preferred, config=config,
-                strict=strict, max_range=st.max_range, **st.exact_options(),
+                strict=strict, max_range=st.max_range, plan_acceleration=st.hardware_stage,
+                **st.exact_options(),
             )  # fmt: skip
         elif st.method == "paper":
             arm = PaperMethod(st.preferred)
