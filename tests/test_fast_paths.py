@@ -228,3 +228,21 @@ def test_tightened_limits_cache_is_per_robot_and_margin():
         lo, _ = F._limits(guarded, margin)
         assert np.array_equal(lo, guarded.lower + margin)
     assert len(F._LIMITS) <= F._LIMITS_KEPT
+
+
+def test_preview_ik_grid_of_a_read_only_preview_compiles_nothing_new():
+    """A caller's read-only preview goes through the same compiled signature (numba
+    would compile a read-only variant inside the control loop)."""
+    pytest.importorskip("numba")
+    from elbowroom._kernels import load
+    from elbowroom.control import exact as avoidance
+
+    kern = load("fastik")
+    flanges = ROBOT.fk(np.random.default_rng(4).uniform(-1.0, 1.0, (5, 7)))
+    alphas = np.linspace(-0.6, 0.6, 61)
+    ref = avoidance._grid_ik(ROBOT.geometry, flanges, alphas, 2)
+    known = len(kern.ik_batch.signatures)
+    flanges.setflags(write=False)
+    got = avoidance._grid_ik(ROBOT.geometry, flanges, alphas, 2)
+    assert len(kern.ik_batch.signatures) == known
+    assert np.array_equal(got[0], ref[0], equal_nan=True) and np.array_equal(got[1], ref[1])

@@ -426,8 +426,11 @@ def _grid_ik(geom, flanges, alphas, config):
         return _k.ik_vectorized(geom, flanges[:, None], alphas[None, :], np.full(1, config))
     q = np.empty((n * m, 7))
     status = np.empty(n * m, dtype=np.int8)
+    # One compiled signature (as ik_vectorized): C-contiguous, writeable float64 poses,
+    # also for a caller's read-only preview.
+    flat = np.require(flanges.reshape(n, 16), np.float64, ("C", "W"))
     kern.ik_batch(
-        geom, np.ascontiguousarray(flanges, dtype=np.float64).reshape(n, 16),
+        geom, flat,
         np.repeat(np.arange(n, dtype=np.int64), m), np.tile(np.asarray(alphas, dtype=float), n),
         np.full(n * m, config, dtype=np.int64), q, status,
     )  # fmt: skip
