@@ -246,3 +246,44 @@ def test_preview_ik_grid_of_a_read_only_preview_compiles_nothing_new():
     got = avoidance._grid_ik(ROBOT.geometry, flanges, alphas, 2)
     assert len(kern.ik_batch.signatures) == known
     assert np.array_equal(got[0], ref[0], equal_nan=True) and np.array_equal(got[1], ref[1])
+
+
+# --------------------------------------------------------------------------- exact step
+
+
+def test_step_skips_the_plain_set_when_the_joint_limits_leave_nothing(monkeypatch):
+    """An almost straight elbow (|q4| below the singularity margin) leaves no arm angle
+    within the tightened limits, whatever the obstacles: the plain-volume set would be
+    empty too and is not computed (one feasible set per step); the step steers by the
+    buffered clearance ("joint_limits_ignored")."""
+    from elbowroom import Avoider, SafetyVolume
+    from elbowroom.control import exact as avoidance
+    from elbowroom.safety import feasible as F
+
+    q = np.array([0.2, 0.6, 0.1, -0.05, 0.3, 0.9, 0.0])  # |q4| < SINGULARITY_MARGIN
+    pose = ROBOT.fk(q)
+    ps, pe, _, _ = ROBOT.key_points(q)
+    n = np.cross(pe - ps, [0.0, 0.0, 1.0])
+    obs = (pe + 0.25 * n / np.linalg.norm(n))[None]
+    calls = []
+
+    def counted(*a, **kw):
+        res = F.feasible_set(*a, **kw)
+        calls.append(res)
+        return res
+
+    monkeypatch.setattr(avoidance, "feasible_set", counted)
+
+    av = Avoider(ROBOT, dt=0.01, safety=SafetyVolume(0.1, 0.2), method="exact", pole=5.0,
+                 hardware_stage=False)  # fmt: skip
+    calls.clear()  # the construction's warm-up
+    out = [av.step(pose, obs) for _ in range(5)]
+    assert len(calls) == 5 and all(c.joint_limits.is_empty for c in calls)
+    assert not calls[0].clearance.is_empty
+    assert all("joint_limits_ignored" in r.flags for r in out)
+    # The premise: the plain set (current positions, no buffer) is empty as well, so the
+    # previous rule, which computed it, kept the buffered set (the same commands).
+    method = av._arm
+    plain = F.feasible_set(method._guarded, pose, obs, method.safety, method.config,
+                           method.joint_margin, 0.0, method.arc_tol)  # fmt: skip
+    assert plain.arcs.is_empty and plain.joint_limits.is_empty

@@ -159,9 +159,15 @@ class ExactMethod(ArmAngleMethod):
             robot, pose, guard, self.safety, cfg, self.joint_margin, self.required_margin,
             self.arc_tol, radius=guard_radius,
         )  # fmt: skip
-        if fs.arcs.is_empty and (guard is not segs or self.required_margin > 0.0):
+        if (
+            fs.arcs.is_empty
+            and (guard is not segs or self.required_margin > 0.0)
+            and not (fs.joint_limits.is_empty and not fs.clearance.is_empty)
+        ):
             # The buffer (or the predicted positions) leaves nothing within the joint
-            # limits: the plain safety volume at the current positions may.
+            # limits: the plain safety volume at the current positions may. (Not when
+            # the joint limits alone leave nothing and the buffered clearance is not
+            # empty: the plain set is then empty too and would not be taken.)
             plain = feasible_set(
                 robot, pose, segs, self.safety, cfg, self.joint_margin, 0.0, self.arc_tol,
                 radius=radius,
