@@ -10,6 +10,10 @@ command approaches the target in joint space at the speed limits
 (:meth:`SpeedGuard.toward`): it never jumps, and the step reports that it does not
 track the pose. Joint angles are unwrapped relative to the last command
 (:meth:`SpeedGuard.continuous`).
+
+The searches call the compiled IK core when numba is installed (the scan of
+SPEED_SEARCH_POINTS angles each side as one batch call), else the plain-float one: the
+same function, the same bits (``tests/test_kernels.py``, ``tests/test_fast_paths.py``).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 r"""Feasible arm-angle sets: joint-limit arcs and certified clearance arcs combined.
 
-Size: about 410 lines: :func:`feasible_set` and its result type with lazily
+Size: about 440 lines: :func:`feasible_set` and its result type with lazily
 computed diagnostics, and the exact method's target rule. The two factors are
 computed in :mod:`~elbowroom.safety.joint_limits` (exact, closed form) and
 :mod:`~elbowroom.safety.clearance` (certified to ``tol``); their public names are
