@@ -182,9 +182,15 @@ class ExactMethod(ArmAngleMethod):
             robot, pose, guard, self.safety, cfg, self.joint_margin, self.required_margin,
             self.arc_tol, radius=guard_radius,
         )  # fmt: skip
-        if fs.arcs.is_empty and (guard is not segs or self.required_margin > 0.0):
+        if (
+            fs.arcs.is_empty
+            and (guard is not segs or self.required_margin > 0.0)
+            and not (fs.joint_limits.is_empty and not fs.clearance.is_empty)
+        ):
             # The buffer (or the predicted positions) leaves nothing within the joint
-            # limits: the plain safety volume at the current positions may.
+            # limits: the plain safety volume at the current positions may. (Not when
+            # the joint limits alone leave nothing and the buffered clearance is not
+            # empty: the plain set is then empty too and would not be taken.)
             plain = feasible_set(
                 robot, pose, segs, self.safety, cfg, self.joint_margin, 0.0, self.arc_tol,
                 radius=radius,
@@ -504,8 +510,11 @@ def _grid_ik(geom, flanges, alphas, config):
         return _k.ik_vectorized(geom, flanges[:, None], alphas[None, :], np.full(1, config))
     q = np.empty((n * m, 7))
     status = np.empty(n * m, dtype=np.int8)
+    # One compiled signature (as ik_vectorized): C-contiguous, writeable float64 poses,
+    # also for a caller's read-only preview.
+    flat = np.require(flanges.reshape(n, 16), np.float64, ("C", "W"))
     kern.ik_batch(
-        geom, np.ascontiguousarray(flanges, dtype=np.float64).reshape(n, 16),
+        geom, flat,
         np.repeat(np.arange(n, dtype=np.int64), m), np.tile(np.asarray(alphas, dtype=float), n),
         np.full(n * m, config, dtype=np.int64), q, status,
     )  # fmt: skip
