@@ -287,3 +287,31 @@ def test_step_skips_the_plain_set_when_the_joint_limits_leave_nothing(monkeypatc
     plain = F.feasible_set(method._guarded, pose, obs, method.safety, method.config,
                            method.joint_margin, 0.0, method.arc_tol)  # fmt: skip
     assert plain.arcs.is_empty and plain.joint_limits.is_empty
+
+
+def test_accel_guard_plain_excess_is_numpys_excess():
+    """The acceleration guard's plain-float excess (its search's inner check) against its
+    numpy expression: random joints inside, outside the box and beyond the position
+    limits (clipped first), and a NaN joint (numpy's own rules)."""
+    from elbowroom import Robot
+    from elbowroom.control.accel_guard import AccelGuard
+
+    robot = Robot.iiwa7()
+    guard = AccelGuard(robot, 0.01, 2)
+    rng = np.random.default_rng(11)
+    for q in (rng.uniform(-0.5, 0.5, 7) for _ in range(3)):
+        guard.push(q)
+    box = guard.box()
+    plain = guard._plain_excess(box)
+    mid = 0.5 * (box[0] + box[1])
+    for _ in range(3000):
+        q = mid + rng.choice([0.0, 0.5, 2.0, 50.0]) * rng.normal(size=7) * guard._h_acc
+        if rng.random() < 0.1:
+            q[rng.integers(7)] = robot.upper[0] + 1.0  # beyond a position limit
+        assert plain(q) == guard.excess(q, box)
+    q = mid.copy()
+    q[2] = np.nan
+    assert np.isnan(plain(q)) and np.isnan(guard.excess(q, box))
+    bad = (box[0].copy(), box[1])
+    bad[0][1] = np.nan
+    assert guard._plain_excess(bad) is None  # a non-finite box: the numpy path

@@ -47,6 +47,8 @@ command).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..kinematics import closed_form as _k
@@ -75,6 +77,8 @@ ACCEL_SEARCH_POINTS = 20
 #: Bisection steps from the anchor towards the request: 2^-30 of the step.
 BISECTIONS = 30
 
+_UNREACHABLE = int(_k.IKStatus.UNREACHABLE)
+
 
 class AccelGuard:
     """Joint-acceleration check of the commands of one robot at sample time ``dt``.
@@ -88,6 +92,11 @@ class AccelGuard:
         self._h_acc = robot.max_acceleration * (ACCEL_FRACTION * dt * dt)
         self._h_spd = robot.max_speed * dt
         self._h_jerk = robot.max_jerk * (JERK_FRACTION * dt**3)
+        self._h_acc_l = self._h_acc.tolist()
+        self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
+        from .._kernels import load
+
+        self._fastik = load("fastik")  # None: the plain-float core
         self.last3_q: np.ndarray | None = None
         self.last_q: np.ndarray | None = None
         self.last2_q: np.ndarray | None = None
@@ -128,6 +137,30 @@ class AccelGuard:
         q = np.clip(np.asarray(q, dtype=float), self.robot.lower, self.robot.upper)
         return float(np.max(np.maximum(lo - q, q - hi) / self._h_acc))
 
+    def _plain_excess(self, box):
+        """:meth:`excess` against ``box`` as a function of plain floats (the same IEEE
+        operations, so the same value for finite joints; None where ``box`` is not
+        finite, and a NaN joint falls back to :meth:`excess`)."""
+        lo, hi = box
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        if not all(math.isfinite(v) for v in lo_l + hi_l):
+            return None
+        rows = list(zip(self._lower, self._upper, lo_l, hi_l, self._h_acc_l, strict=True))
+
+        def excess(q) -> float:
+            worst = -math.inf
+            for x, (ql, qu, bl, bh, h) in zip(q.tolist(), rows, strict=True):
+                if not ql <= x <= qu:
+                    if x != x:  # NaN: numpy's propagation rules
+                        return self.excess(q, box)
+                    x = ql if x < ql else qu
+                a, b = bl - x, x - bh
+                e = (a if a >= b else b) / h
+                worst = e if e > worst else worst
+            return worst
+
+        return excess
+
     def _scan(self, rows, alphas: np.ndarray, box) -> np.ndarray:
         """Which arm angles ``alphas`` (M,) put the pose's joints in ``box`` (bool (M,)):
         one vectorized IK for the search, joints unwrapped relative to the last command
@@ -164,16 +197,28 @@ class AccelGuard:
             ``within``: the returned joints lie in the box.
         """
         box = self.box()
-        if self.excess(q, box) <= 0.0:
+        excess = self._plain_excess(box) or (lambda qq: self.excess(qq, box))
+        if excess(np.asarray(q, dtype=float)) <= 0.0:
             return alpha_f, q, status, False, True
         geom, cfg = self.robot.geometry, self.config
+        if self._fastik is not None:  # the compiled core: the same bits, a third the cost
+            flange = np.array(rows, dtype=np.float64)
+            kernel = self._fastik.ik
+
+            def ik(a):
+                qa, st = kernel(geom, flange, float(a), cfg)
+                return qa, int(st)
+        else:
+
+            def ik(a):
+                return _k.ik_scalar(geom, rows, a, cfg)
 
         def solve(a):
-            qa, st = _k.ik_scalar(geom, rows, a, cfg)
-            if st == _k.IKStatus.UNREACHABLE:
+            qa, st = ik(a)
+            if st == _UNREACHABLE:
                 return None, st, np.inf
             qa = continuous(np.asarray(qa))
-            return qa, st, self.excess(qa, box)
+            return qa, st, excess(qa)
 
         anchor = 2.0 * alpha_prev - alpha_prev2
         q_a, st_a, e_a = solve(anchor)
