@@ -12,10 +12,15 @@ from hypothesis import strategies as st
 
 from elbowroom import Robot
 from elbowroom.control.hardware import (
+    LIMIT_RTOL,
     POSITION_MARGIN,
     RESULT_RAISED,
     HardwareStage,
     StageFlag,
+    _stop_extrema,
+    _stop_reach,
+    _stop_segments,
+    _stop_state,
     _stopping_distance,
     limit_excess,
     stopping_distance,
@@ -326,20 +331,246 @@ def test_candidate_above_a_limit_is_rejected():
     assert stage.step(np.zeros(7)).flags == StageFlag.LIMIT_EXCEEDED | StageFlag.FALLBACK
 
 
-@pytest.mark.parametrize("how", ["raise", "return"])
-def test_stop_that_cannot_be_computed_rejects_the_candidate(how):
+def test_candidate_above_a_limit_and_unstoppable_has_both_flags():
     stage, _ = _moving_stage()
+    q, qd = np.zeros(7), np.zeros(7)
+    q[0] = ROBOT.upper[0] - 1e-3
+    qd[0] = 1.01 * ROBOT.max_speed[0]
+    _fake_candidate(stage, q, qd, np.zeros(7))
+    flags = stage.step(np.zeros(7)).flags
+    assert flags == StageFlag.LIMIT_EXCEEDED | StageFlag.POSITION_LIMIT | StageFlag.FALLBACK
 
-    class Brake:
-        def calculate(self, inp, traj):
-            if how == "raise":
-                raise ruckig.RuckigError("forced")
-            return ruckig.Result.ErrorExecutionTimeCalculation
 
-    stage._brake = Brake()
-    first = stage.step(np.full(7, 1.0))
-    assert first.flags == StageFlag.STOP_ERROR | StageFlag.FALLBACK
-    _assert_follows_the_stop(stage, first, 400)
+def test_non_finite_candidate_is_rejected():
+    for k in range(3):
+        stage, _ = _moving_stage()
+        state = [np.zeros(7), np.zeros(7), np.zeros(7)]
+        state[k][3] = math.nan
+        _fake_candidate(stage, *state)
+        res = stage.step(np.zeros(7))
+        assert res.flags & StageFlag.FALLBACK and np.all(np.isfinite(res.q))
+        assert res.flags & (StageFlag.LIMIT_EXCEEDED | StageFlag.POSITION_LIMIT)
+
+
+def test_candidate_near_a_limit_that_can_stop_is_accepted():
+    """Within a stop's reach of the limit but braking in time: the exact check accepts."""
+    stage, _ = _moving_stage()
+    q, qd, qdd = np.zeros(7), np.zeros(7), np.zeros(7)
+    qd[0], qdd[0] = 0.5, -2.0
+    d_hi = _stop_extrema(0.0, 0.5, -2.0, ROBOT.max_acceleration[0], ROBOT.max_jerk[0])[1]
+    q[0] = ROBOT.upper[0] - d_hi - 1e-9  # its stop ends 1 nrad before the limit
+    assert not stage._far_lo[0] <= q[0] <= stage._far_hi[0]
+    _fake_candidate(stage, q, qd, qdd)
+    res = stage.step(np.zeros(7))
+    assert res.ok and res.flags == StageFlag.NONE
+    q[0] += 2e-9  # 1 nrad beyond: rejected
+    _fake_candidate(stage, q, qd, qdd)
+    assert stage.step(np.zeros(7)).flags == StageFlag.POSITION_LIMIT | StageFlag.FALLBACK
+
+
+# ------------------------------------------------------- the closed-form stop
+
+# States of the stop tests: speeds up to this multiple of the limit (the stop itself
+# has no speed limit), accelerations up to the limit.
+STOP_SPEED_SPAN = 1.2
+# Duration of the fastest stop against Ruckig's: its time accuracy (measured 1.6e-9 s
+# on 20000 states; Ruckig refines profile times to about 1e-9).
+STOP_T = 1e-8
+# Samples of the stop against Ruckig's at the same time: both evaluate the same cubic
+# pieces (measured 9e-16 rad, rad/s, rad/s^2 scaled); the duration difference above
+# moves a sample by at most v STOP_T + a STOP_T^2 / 2 (~1e-8).
+STOP_SAMPLE = 5e-8
+# Ruckig's position extrema against ours: same profile, rounding only (measured 9e-16).
+STOP_EXTREMA = 1e-12
+
+
+def _random_stop_states(n: int, seed: int):
+    """(p, v, a, amax, jmax) rows covering every branch of ``_stop_segments``: both
+    signs of v and a (a > 0 while v < 0 and the reverse), v_r = 0, a = 0, v = 0, the
+    acceleration at the limit, saturated and unsaturated peaks, and an acceleration
+    beyond the limit by LIMIT_RTOL (which the stage accepts)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        amax, jmax, vmax = rng.uniform(1.0, 20.0), rng.uniform(50.0, 1000.0), rng.uniform(0.3, 3.2)
+        v = rng.uniform(-STOP_SPEED_SPAN, STOP_SPEED_SPAN) * vmax
+        a = rng.uniform(-1.0, 1.0) * amax
+        kind = i % 8
+        if kind == 0:
+            a = 0.0
+        elif kind == 1:
+            v = -a * abs(a) / (2.0 * jmax)  # v_r = 0: the acceleration ramps to 0 only
+        elif kind == 2:
+            v = 0.0
+        elif kind == 3:
+            a = math.copysign(amax, a)
+        elif kind == 4:
+            v, a = -abs(v), abs(a)  # accelerating against the motion
+        elif kind == 5:
+            v, a = abs(v), -abs(a)  # already braking
+        elif kind == 6:
+            a = math.copysign(amax * (1.0 + 0.5 * LIMIT_RTOL), a)
+        rows.append((rng.uniform(-2.0, 2.0), v, a, amax, jmax))
+    return rows
+
+
+def test_closed_form_stop_against_ruckig():
+    """The closed-form stop is Ruckig's fastest stop (velocity interface): same duration,
+    same samples, same extrema, on 4000 seeded states covering every branch."""
+    otg, inp, traj = ruckig.Ruckig(1), ruckig.InputParameter(1), ruckig.Trajectory(1)
+    inp.control_interface = ruckig.ControlInterface.Velocity
+    inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+    branches = set()
+    for p, v, a, amax, jmax in _random_stop_states(4000, 7):
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [p], [v], [a]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [10.0], [amax], [jmax]
+        assert otg.calculate(inp, traj) in (ruckig.Result.Working, ruckig.Result.Finished)
+        sign, segments = _stop_segments(v, a, amax, jmax)
+        branches.add((sign, len(segments)))
+        assert sum(d for d, _ in segments) == pytest.approx(traj.duration, abs=STOP_T)
+        for t in np.linspace(0.0, 1.2 * traj.duration, 13):
+            (pr,), (vr,), (ar,) = traj.at_time(t)
+            pm, vm, am = _stop_state(p, v, a, amax, jmax, t)
+            assert pm == pytest.approx(pr, abs=STOP_SAMPLE)
+            assert vm == pytest.approx(vr, abs=STOP_SAMPLE * jmax)
+            assert am == pytest.approx(ar, abs=STOP_SAMPLE * jmax)
+        assert _stop_state(p, v, a, amax, jmax, 2.0 * traj.duration + 1.0)[1:] == (0.0, 0.0)
+        lo, hi = _stop_extrema(p, v, a, amax, jmax)
+        # Ruckig 0.19.4's velocity-interface extrema always include position 0 (measured:
+        # a stop from p = 1.65 reports min 0.0); ours are the stop's own.
+        ext = traj.position_extrema[0]
+        assert min(lo, 0.0) == pytest.approx(ext.min, abs=STOP_EXTREMA)
+        assert max(hi, 0.0) == pytest.approx(ext.max, abs=STOP_EXTREMA)
+        # Brute force: dense samples of Ruckig's stop lie within ours and reach them.
+        pos = np.array([traj.at_time(t)[0][0] for t in np.linspace(0, traj.duration, 401)])
+        step = 10.0 * (abs(v) + a * a / jmax) * traj.duration / 400 + STOP_SAMPLE
+        assert lo - STOP_SAMPLE <= pos.min() <= lo + step
+        assert hi - step <= pos.max() <= hi + STOP_SAMPLE
+    assert branches == {(1.0, 1), (1.0, 2), (-1.0, 2), (1.0, 3), (-1.0, 3)}  # at rest: below
+
+
+def test_stop_of_a_joint_at_rest_and_nan():
+    assert _stop_segments(0.0, 0.0, 10.0, 400.0) == (1.0, ())
+    assert _stop_state(0.3, 0.0, 0.0, 10.0, 400.0, 1.0) == (0.3, 0.0, 0.0)
+    assert _stop_extrema(0.3, 0.0, 0.0, 10.0, 400.0) == (0.3, 0.3)
+    for bad in ((math.nan, 0.0, 0.0), (0.0, math.nan, 0.0), (0.0, 0.0, math.inf)):
+        lo, hi = _stop_extrema(*bad, 10.0, 400.0)
+        assert math.isnan(lo) and math.isnan(hi)  # a non-finite state is never certified
+    stage = HardwareStage(ROBOT, DT)
+    assert not stage._inside(0, 0.0, math.nan, 0.0)
+    assert not stage._certified(0, math.nan, 0.0, 0.0)
+
+
+def test_stop_reach_bounds_every_stop():
+    """_stop_reach bounds the excursion of every stop from a state within the limits
+    (the sampled extrema), and the stage's per-state bound decides as the exact check."""
+    robot = ROBOT
+    stage = HardwareStage(robot, DT)
+    rng = np.random.default_rng(11)
+    tight = 0.0
+    for i in range(4000):
+        j = i % 7
+        amax, jmax, vmax = robot.max_acceleration[j], robot.max_jerk[j], robot.max_speed[j]
+        v, a = rng.uniform(-vmax, vmax), rng.uniform(-amax, amax)
+        if i % 5 == 0:
+            v, a = math.copysign(vmax, v), math.copysign(amax, a)  # the worst corners
+        lo, hi = _stop_extrema(0.0, v, a, amax, jmax)
+        reach = _stop_reach(vmax, amax, amax, jmax)
+        tight = max(tight, max(-lo, hi) / reach)
+        assert -lo <= reach and hi <= reach
+        p = rng.uniform(robot.lower[j], robot.upper[j])
+        assert stage._certified(j, p, v, a) == stage._inside(j, p, v, a)
+    assert tight > 0.9  # the bound is not loose where it is used
+
+
+def test_fallback_follows_ruckigs_stop_from_a_moving_accelerating_state():
+    """A committed stop from a state with v < 0 and a > 0 (and the reverse), replayed
+    by the fallback, is Ruckig's fastest stop from that state, sampled every cycle."""
+    for sign in (1.0, -1.0):
+        q0, qd, qdd = np.zeros(7), np.zeros(7), np.zeros(7)
+        qd[:] = -0.6 * sign * ROBOT.max_speed
+        qdd[:] = 0.5 * sign * ROBOT.max_acceleration
+        stage = HardwareStage(ROBOT, DT)
+        stage.reset(q0, qd, qdd)
+        stage._otg = _FakeOtg(ruckig.Result.ErrorExecutionTimeCalculation)
+        otg, inp, traj = ruckig.Ruckig(7), ruckig.InputParameter(7), ruckig.Trajectory(7)
+        inp.control_interface = ruckig.ControlInterface.Velocity
+        inp.current_position, inp.current_velocity = q0.tolist(), qd.tolist()
+        inp.current_acceleration = qdd.tolist()
+        inp.target_velocity, inp.target_acceleration = [0.0] * 7, [0.0] * 7
+        inp.max_velocity = (2.0 * ROBOT.max_speed).tolist()
+        inp.max_acceleration, inp.max_jerk = (
+            ROBOT.max_acceleration.tolist(),
+            ROBOT.max_jerk.tolist(),
+        )
+        inp.synchronization = ruckig.Synchronization.No
+        otg.calculate(inp, traj)
+        for k in range(1, 400):
+            res = stage.step(np.ones(7))
+            assert res.flags == StageFlag.RUCKIG_ERROR | StageFlag.FALLBACK
+            p, v, a = traj.at_time(k * DT)
+            np.testing.assert_allclose(res.q, p, rtol=0, atol=STOP_SAMPLE)
+            np.testing.assert_allclose(res.qd, v, rtol=0, atol=STOP_SAMPLE * 400)
+            np.testing.assert_allclose(res.qdd, a, rtol=0, atol=STOP_SAMPLE * 400)
+        assert np.all(res.qd == 0.0) and np.all(res.qdd == 0.0)
+
+
+class _RecordingOtg:
+    """Stands in for Ruckig: records the targets it is given, returns an error (the
+    stage then brakes; only the targets matter here)."""
+
+    def __init__(self):
+        self.targets = []
+
+    def update(self, inp, out):
+        self.targets.append((inp.target_position, inp.target_velocity, inp.target_acceleration))
+        return ruckig.Result.Error
+
+
+def test_target_clipping_fast_path_against_the_rules():
+    """Targets near and beyond every bound: what reaches Ruckig follows the documented
+    clipping rules (step 1 and ``qdd_target``), computed here with numpy."""
+    robot = ROBOT
+    lo_t, hi_t = robot.lower + POSITION_MARGIN, robot.upper - POSITION_MARGIN
+    vmax, amax, jmax = robot.max_speed, robot.max_acceleration, robot.max_jerk
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        stage = HardwareStage(robot, 0.01)
+        stage.reset(np.zeros(7))
+        rec = stage._otg = _RecordingOtg()
+        span = rng.uniform(0.9, 1.05)
+        q = rng.uniform(robot.lower * span, robot.upper * span)
+        qd = rng.uniform(-1.1, 1.1, 7) * vmax
+        qdd = rng.uniform(-1.1, 1.1, 7) * amax
+        if trial % 3 == 0:
+            qd[rng.integers(7)] = 0.0
+        given_v = trial % 4 != 0
+        given_a = given_v and trial % 2 == 0
+        res = stage.step(q, qd if given_v else None, qdd if given_a else None)
+        tq, tv, ta = (np.array(x) for x in rec.targets[0])
+        # The rules, in numpy.
+        clipped = (q < lo_t) | (q > hi_t)
+        e_q = np.clip(q, lo_t, hi_t)
+        e_v = np.zeros(7)
+        e_a = np.zeros(7)
+        if given_v:
+            e_v = np.where(clipped, 0.0, np.clip(qd, -vmax, vmax))
+            d = stopping_distance(e_v, amax, jmax)
+            e_v = np.where((e_v > 0) & (e_q + d > robot.upper), 0.0, e_v)
+            e_v = np.where((e_v < 0) & (e_q - d < robot.lower), 0.0, e_v)
+        if given_a:
+            room = np.minimum(amax, np.sqrt(np.maximum(0.0, 2 * jmax * (vmax - np.abs(e_v)))))
+            room *= 1.0 - LIMIT_RTOL
+            e_a = np.where(e_v != qd, 0.0, np.clip(qdd, -room, room))
+        np.testing.assert_array_equal(tq, e_q)
+        np.testing.assert_array_equal(tv, e_v)
+        np.testing.assert_array_equal(ta, e_a)
+        flags = StageFlag.RUCKIG_ERROR | StageFlag.FALLBACK
+        if clipped.any():
+            flags |= StageFlag.TARGET_CLIPPED
+        if given_v and (np.any(e_v != qd) or (given_a and np.any(e_a != qdd))):
+            flags |= StageFlag.VELOCITY_CLIPPED
+        assert res.flags == flags
 
 
 def test_recovers_after_a_fallback():

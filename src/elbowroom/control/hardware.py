@@ -1,7 +1,7 @@
 r"""A jerk-limited online trajectory stage (Ruckig) between a method and the robot.
 
-Size: about 660 lines: the stage, its certified stop fallback, the limit checks and
-the closed-form stopping distance share Ruckig's state conventions.
+Size: about 800 lines: the stage, its certified stop fallback in closed form, the limit
+checks and the stopping distance share Ruckig's state conventions.
 
 :class:`HardwareStage` takes one joint target per cycle (the method's command,
 which may jump every cycle) and returns the next state of a trajectory that stays
@@ -25,22 +25,29 @@ How a step works
    profile to the slowest joint's duration and overshoots the limit; on the paper
    experiment replayed at 1 kHz that made 3502 of 12000 ticks fall back). The
    stage takes the state one cycle ``dt`` later as the *candidate*.
-3. **Certify.** A second Ruckig calculation (velocity interface, joints on their
-   own) plans the fastest jerk-limited stop (velocity and acceleration to 0) from
-   the candidate. Joint j's candidate is accepted if that stop exists, its exact
-   position extrema (``Trajectory.position_extrema``) lie in ``[lower_j,
-   upper_j]``, and the candidate's velocity and acceleration are within the
-   limits. The stop becomes joint j's *committed stop*.
+3. **Certify.** Joint j's candidate is accepted if its velocity and acceleration are
+   within the limits and the fastest jerk-limited stop from it (velocity and
+   acceleration to 0, ``|a| <= max_acceleration``, ``|j| <= max_jerk``; Ruckig's
+   velocity-interface stop, here in closed form: ``_stop_segments``, at most three
+   constant-jerk pieces) stays in ``[lower_j, upper_j]``. That is decided by a bound
+   on the stop's excursion (``_stop_reach``: at the limits' worst state, then at the
+   candidate's own speed and acceleration) where the candidate is far enough from the
+   limits, and by the stop's exact position extrema (``_stop_extrema``: the start,
+   the end and the one root of the velocity) elsewhere. The stop from the accepted
+   state becomes joint j's *committed stop*; the state is kept, and the stop is a
+   function of it. ``tests/test_hardware_stage.py`` checks the closed form against
+   Ruckig's own stop (``Ruckig.calculate``, ``Trajectory.at_time``,
+   ``position_extrema``) on 4000 seeded states of every branch.
 4. **Fallback.** Every joint not accepted -- all of them after a Ruckig result
    other than ``Working`` or ``Finished`` (returned or raised as ``RuckigError``;
    its issues #19 and #68 report ``ErrorExecutionTimeCalculation`` when the target
-   changes every cycle) or a stop that cannot be computed; the one joint whose
-   stop would leave its limits or whose candidate exceeds a limit -- follows its
-   committed stop for one cycle instead (flag ``FALLBACK`` plus the reason). The
-   committed stop was certified when its start state was accepted and needs no
-   new calculation, so the fallback cannot fail and is itself within every limit;
-   the next cycle plans again from the braking state. The joints are independent
-   (no synchronization), so mixing accepted and braking joints is consistent.
+   changes every cycle); the one joint whose stop would leave its limits or whose
+   candidate exceeds a limit -- follows its committed stop for one cycle instead
+   (flag ``FALLBACK`` plus the reason), sampled exactly (``_stop_state``). The
+   committed stop was certified when its start state was accepted, and the closed
+   form cannot fail, so the fallback is itself within every limit; the next cycle
+   plans again from the braking state. The joints are independent (no
+   synchronization), so mixing accepted and braking joints is consistent.
 
 Invariant: every joint's state lies on a certified stop, so the stage never
 commands a position outside ``[lower, upper]`` and can always stop inside them.
@@ -49,7 +56,16 @@ feature; the Community version (checked on ruckig 0.19.4) accepts them and ignor
 them (a 1-DoF move at 2 rad/s towards a target 0.1 rad ahead with
 ``max_position`` 0.12 overshoots to 0.186 and reports ``Working``).
 ``intermediate_positions`` are never set: with them the Community version calls
-a remote API.
+a remote API. Ruckig's ``position_extrema`` of a velocity-interface stop always
+include position 0 (ruckig 0.19.4: a stop from 1.65 rad reports a minimum of 0.0),
+harmless where 0 lies inside the limits (every iiwa joint) and avoided by the closed
+form.
+
+Cost (``benchmarks/hardware_stage.py``, the paper experiment's exact commands at
+60 ms as ``Avoider`` sends them): one Ruckig ``update`` (about 9 us) and the Python
+around it. The target's clipping, the certificate and the committed stop each have
+a fast path that decides exactly as the full computation: the clipping computes only
+joints near a bound, the certificate computes the stop only near a position limit.
 
 References
 ----------
@@ -93,6 +109,15 @@ LIMIT_RTOL = 1e-9
 STATE_RTOL = 1e-9
 #: Ruckig result code used for a calculation that raised ``RuckigError``.
 RESULT_RAISED = -1
+#: Relative margin on the speed below which a target acceleration's headroom
+#: ``sqrt(2 j (v_max - |v|))`` is certainly the acceleration limit (the fast path of
+#: :meth:`HardwareStage.step`): far above the sqrt's rounding (1e-16), far below any
+#: speed that matters.
+HEADROOM_SLACK = 1e-9
+#: Added to the bound on a stop's excursion (``_stop_reach``) before a joint that far
+#: from its limits is certified without computing its stop, rad: above the rounding of
+#: the computed extrema (1e-15 rad), below anything physical.
+REACH_SLACK = 1e-9
 
 
 class StageFlag(enum.IntFlag):
@@ -107,7 +132,9 @@ class StageFlag(enum.IntFlag):
     RUCKIG_ERROR = 4
     #: The candidate could not stop inside the position limits.
     POSITION_LIMIT = 8
-    #: The stop from the candidate could not be computed (Ruckig error).
+    #: The stop from the candidate could not be computed. Not raised since the stop is
+    #: computed in closed form (it cannot fail); kept so that stored flag values keep
+    #: their meaning.
     STOP_ERROR = 16
     #: The candidate's velocity or acceleration exceeded a limit.
     LIMIT_EXCEEDED = 32
@@ -115,8 +142,9 @@ class StageFlag(enum.IntFlag):
     FALLBACK = 64
 
 
-_NONE_ACCEPTED = (False,) * 7
 _ZERO7 = (0.0,) * 7
+#: Every joint rejected (a Ruckig error).
+_ALL = tuple(range(7))
 
 #: Every combination of the flags, built once (IntFlag construction is slow in a hot path).
 _FLAGS = tuple(StageFlag(i) for i in range(2 * max(StageFlag)))
@@ -184,6 +212,117 @@ def _stopping_distance(v: float, a: float, j: float) -> float:
     return v * v / (2.0 * a) + v * a / (2.0 * j)
 
 
+def _stop_segments(v: float, a: float, amax: float, jmax: float) -> tuple[float, tuple]:
+    r"""The fastest jerk-limited stop from velocity ``v`` and acceleration ``a`` (floats).
+
+    The stop reaches velocity 0 and acceleration 0 in minimum time under
+    ``|acceleration| <= amax`` and ``|jerk| <= jmax``. It brakes towards the sign
+    ``s`` of :math:`v_r = v + a|a|/(2 j)` (the velocity once the acceleration is ramped
+    to 0 at full jerk). In the frame where ``s = +1`` (``v, a`` times ``s``) the
+    acceleration ramps at ``-j`` to :math:`-a_p`, :math:`a_p^2 = j v + a^2/2` (both
+    signs of ``a``: the velocity change of the three pieces sums to ``-v``), and back
+    at ``+j`` to 0; if :math:`a_p > a_{max}` it ramps to :math:`-a_{max}` (at ``+j``
+    from an ``a`` beyond the limit, which the stage accepts within
+    :data:`LIMIT_RTOL`), holds it for :math:`(v_1 - a_{max}^2/(2j))/a_{max}` (``v_1``
+    the velocity after the first ramp) and ramps back. ``v_r == 0``: the acceleration
+    ramps to 0 only.
+
+    Returns
+    -------
+    s : float
+        +1.0 or -1.0.
+    segments : tuple of (duration s, jerk rad/s^3)
+        In the frame of ``s`` (physical jerk ``s * jerk``); after them the joint is at rest.
+    """
+    vr = v + a * abs(a) / (2.0 * jmax)
+    if vr == 0.0:
+        if a == 0.0:
+            return 1.0, ()
+        return 1.0, ((abs(a) / jmax, -jmax if a > 0.0 else jmax),)
+    s = 1.0 if vr > 0.0 else -1.0
+    v, a = s * v, s * a
+    peak2 = jmax * v + 0.5 * a * a
+    if peak2 <= amax * amax:
+        ap = math.sqrt(peak2)
+        return s, (((a + ap) / jmax, -jmax), (ap / jmax, jmax))
+    if a >= -amax:
+        t1, j1 = (a + amax) / jmax, -jmax
+    else:
+        t1, j1 = -(a + amax) / jmax, jmax
+    v1 = v + 0.5 * (a - amax) * t1  # mean acceleration of the ramp times its duration
+    t2 = max(0.0, (v1 - 0.5 * amax * amax / jmax) / amax)  # >= 0 but for rounding
+    return s, ((t1, j1), (t2, 0.0), (amax / jmax, jmax))
+
+
+def _stop_state(
+    p: float, v: float, a: float, amax: float, jmax: float, t: float
+) -> tuple[float, float, float]:
+    """Position, velocity, acceleration at time ``t`` >= 0 on the stop of
+    :func:`_stop_segments` from ``(p, v, a)``; at rest (exactly 0, 0) after it."""
+    s, segments = _stop_segments(v, a, amax, jmax)
+    x, vc, ac = 0.0, s * v, s * a
+    for dur, jk in segments:
+        if t <= dur:
+            return (
+                p + s * (x + t * (vc + t * (0.5 * ac + t * jk / 6.0))),
+                s * (vc + t * (ac + 0.5 * jk * t)),
+                s * (ac + jk * t),
+            )
+        x += dur * (vc + dur * (0.5 * ac + dur * jk / 6.0))
+        vc += dur * (ac + 0.5 * jk * dur)
+        ac += jk * dur
+        t -= dur
+    return p + s * x, 0.0, 0.0
+
+
+def _stop_extrema(p: float, v: float, a: float, amax: float, jmax: float) -> tuple[float, float]:
+    r"""Smallest and largest position of the stop of :func:`_stop_segments` from
+    ``(p, v, a)``.
+
+    In the braking frame (``s = +1``) the velocity is positive from where the
+    acceleration crosses 0 to the end (it falls to 0 there), and it rises before; so the
+    only interior extremum is a root of the velocity in the first ramp, where ``v < 0``
+    and ``a > 0``: :math:`t = -2v / (a + \sqrt{a^2 + 2 j v})` (the stable form;
+    :math:`a^2 + 2 j v = 2 j v_r \ge 0`, clamped at 0 against rounding). The extrema
+    are the start, that root and the end.
+    Non-finite inputs give NaN extrema (every comparison with them fails).
+    """
+    if not (p - p == 0.0 and v - v == 0.0 and a - a == 0.0):
+        return math.nan, math.nan
+    s, segments = _stop_segments(v, a, amax, jmax)
+    x, vc, ac = 0.0, s * v, s * a
+    lo = hi = 0.0
+    if vc < 0.0 and ac > 0.0 and segments:
+        t = -2.0 * vc / (ac + math.sqrt(max(0.0, ac * ac + 2.0 * jmax * vc)))
+        lo = t * (vc + t * (0.5 * ac - t * jmax / 6.0))
+    for dur, jk in segments:
+        x += dur * (vc + dur * (0.5 * ac + dur * jk / 6.0))
+        vc += dur * (ac + 0.5 * jk * dur)
+        ac += jk * dur
+    lo, hi = min(lo, x), max(hi, x)
+    if s > 0.0:
+        return p + lo, p + hi
+    return p - hi, p - lo
+
+
+def _stop_reach(vtol: float, atol: float, amax: float, jmax: float) -> float:
+    """A bound on ``|position - p|`` along the stop from any ``(p, v, a)`` with
+    ``|v| <= vtol`` and ``|a| <= atol`` (``atol`` >= ``amax`` by at most
+    :data:`LIMIT_RTOL`).
+
+    In the braking frame the speed never exceeds ``vb = vtol + atol^2 / (2 jmax)`` (the
+    velocity where the acceleration crosses 0). Where the acceleration first points
+    away from the braking direction, it reaches 0 within ``atol / jmax`` (moving at most
+    ``vb atol / jmax``, either way) at the velocity ``v_r <= vb``, and from there the
+    stop is the one from rest acceleration, :func:`stopping_distance` ``(v_r) <=
+    stopping_distance(vb)`` (increasing in the speed). Where it already brakes, the stop
+    is the tail of the one from ``(v_r, 0)`` (same peak :math:`a_p`), shorter still.
+    The sum of both terms therefore bounds the excursion.
+    """
+    vb = vtol + atol * atol / (2.0 * jmax)
+    return _stopping_distance(vb, amax, jmax) + vb * atol / jmax
+
+
 def _ruckig():
     import ruckig
 
@@ -242,28 +381,46 @@ class HardwareStage:
         self._vtol = [v * (1.0 + LIMIT_RTOL) for v in self._vmax]
         self._atol = [a * (1.0 + LIMIT_RTOL) for a in self._amax]
         self._inv_dt = 1.0 / self.dt
+        # Fast paths (every one decides exactly as the full computation would):
+        # a target velocity needs its stopping distance checked only where a stop at the
+        # full speed could leave the limits; a target acceleration's headroom is the
+        # acceleration limit where |v| <= _vfree (the margin keeps rounding of the sqrt
+        # from deciding); a candidate's stop needs computing only within _stop_reach of
+        # a limit (REACH_SLACK: rounding of the computed extrema).
+        dfull = [
+            _stopping_distance(v, a, j)
+            for v, a, j in zip(self._vmax, self._amax, self._jmax, strict=True)
+        ]
+        self._vlo = [lo + d for lo, d in zip(self._lower, dfull, strict=True)]
+        self._vhi = [hi - d for hi, d in zip(self._upper, dfull, strict=True)]
+        self._vfree = [
+            v - a * a / (2.0 * j) * (1.0 + HEADROOM_SLACK)
+            for v, a, j in zip(self._vmax, self._amax, self._jmax, strict=True)
+        ]
+        self._aroom = [a * (1.0 - LIMIT_RTOL) for a in self._amax]
+        reach = [
+            _stop_reach(v, at, a, j) + REACH_SLACK
+            for v, at, a, j in zip(self._vtol, self._atol, self._amax, self._jmax, strict=True)
+        ]
+        self._far_lo = [lo + d for lo, d in zip(self._lower, reach, strict=True)]
+        self._far_hi = [hi - d for hi, d in zip(self._upper, reach, strict=True)]  # fmt: skip
         self._otg = rk.Ruckig(7, self.dt)
         self._inp = rk.InputParameter(7)
         self._out = rk.OutputParameter(7)
-        self._brake = rk.Ruckig(7)
-        self._binp = rk.InputParameter(7)
-        self._binp.control_interface = rk.ControlInterface.Velocity
-        for inp in (self._inp, self._binp):
-            inp.max_velocity = self._vmax
-            inp.max_acceleration = self._amax
-            inp.max_jerk = self._jmax
-            inp.target_acceleration = [0.0] * 7
-        self._binp.target_velocity = [0.0] * 7
-        for inp in (self._inp, self._binp):
-            inp.synchronization = rk.Synchronization.No
+        inp = self._inp
+        inp.max_velocity = self._vmax
+        inp.max_acceleration = self._amax
+        inp.max_jerk = self._jmax
+        inp.target_acceleration = [0.0] * 7
+        inp.synchronization = rk.Synchronization.No
         self.arrive_in_cycle = bool(arrive_in_cycle)
         if self.arrive_in_cycle:
-            self._inp.synchronization = rk.Synchronization.Time
-            self._inp.minimum_duration = self.dt
-        # Committed stops: joint j follows self._pool[self._joint_stop[j]] from its time
-        # self._joint_t[j]. At most 7 are referenced, so one of the 8 is always free.
-        self._pool = [rk.Trajectory(7) for _ in range(8)]
-        self._joint_stop = [0] * 7
+            inp.synchronization = rk.Synchronization.Time
+            inp.minimum_duration = self.dt
+        # Committed stops: joint j follows the stop (_stop_state) from entry j of the
+        # state self._origin[j], self._joint_t[j] after it. The stop is a function of
+        # that state, so keeping the state keeps the stop exactly.
+        self._origin: list = [None] * 7
         self._joint_t = [0.0] * 7
         self._state: tuple[list, list, list] | None = None
 
@@ -331,40 +488,34 @@ class HardwareStage:
                 f" sqrt(2 j (v_max - |qd|)) = {room[j]:.6g}"
             )
         state = (q.tolist(), qd.tolist(), qdd.tolist())
-        err, inside = self._certify(state, 0)
-        if err or not all(inside):
-            j = inside.index(False) if not err else 0
-            raise InputError(
-                f"qd: from this state joint {j + 1} cannot stop inside its position limits"
-                " (or the stop could not be computed)"
-            )
-        self._joint_stop = [0] * 7
+        for j in range(7):
+            if not self._inside(j, state[0][j], state[1][j], state[2][j]):
+                raise InputError(
+                    f"qd: from this state joint {j + 1} cannot stop inside its position limits"
+                )
+        self._origin = [state] * 7
         self._joint_t = [0.0] * 7
         self._state = state
 
     # ------------------------------------------------------------------ step
-    def _certify(self, state, slot: int) -> tuple[int, list]:
-        """Plan the stop from ``state`` into ``self._pool[slot]``.
+    def _certified(self, j: int, p: float, v: float, a: float) -> bool:
+        """:meth:`_inside` for a state within the speed and acceleration limits, by the
+        bound of :func:`_stop_reach` at its own ``|v|`` and ``|a|`` first (the
+        stop's excursion is within it), by the stop's extrema where that does not
+        decide."""
+        amax, jmax = self._amax[j], self._jmax[j]
+        aa = abs(a)
+        vb = abs(v) + aa * aa / (2.0 * jmax)
+        d = _stopping_distance(vb, amax, jmax) + vb * aa / jmax + REACH_SLACK
+        if self._lower[j] + d <= p <= self._upper[j] - d:
+            return True
+        return self._inside(j, p, v, a)
 
-        Returns ``(STOP_ERROR, [False] * 7)`` if it cannot be computed, else
-        ``(0, inside)`` with ``inside[j]`` whether joint j's stop stays within its limits.
-        """
-        rk = self._rk
-        binp = self._binp
-        binp.current_position, binp.current_velocity, binp.current_acceleration = state
-        traj = self._pool[slot]
-        try:
-            res = int(self._brake.calculate(binp, traj))
-        except rk.RuckigError:
-            return StageFlag.STOP_ERROR, [False] * 7
-        if res not in self._ok_results:
-            return StageFlag.STOP_ERROR, [False] * 7
-        lo, hi = self._lower, self._upper
-        # NaN extrema fail the comparison too.
-        inside = [
-            ext.min >= lo[j] and ext.max <= hi[j] for j, ext in enumerate(traj.position_extrema)
-        ]
-        return 0, inside
+    def _inside(self, j: int, p: float, v: float, a: float) -> bool:
+        """Whether joint j's stop from ``(p, v, a)`` (:func:`_stop_segments`) stays within
+        its position limits (False for NaN)."""
+        lo, hi = _stop_extrema(p, v, a, self._amax[j], self._jmax[j])
+        return lo >= self._lower[j] and hi <= self._upper[j]
 
     def step(self, q_target, qd_target=None, qdd_target=None) -> StageResult:
         """Advance one cycle towards a joint target (module docstring, steps 1-4).
@@ -394,28 +545,26 @@ class HardwareStage:
             raise InputError("state: the stage has no state yet; call reset(q) first")
         tq = _floats7(q_target, "q_target")
         flags = 0
-        lo_t, hi_t = self._lo_t, self._hi_t
-        clipped = [False] * 7
-        for j in range(7):
-            x = tq[j]
-            if x < lo_t[j]:
-                tq[j] = lo_t[j]
-                clipped[j] = True
-            elif x > hi_t[j]:
-                tq[j] = hi_t[j]
-                clipped[j] = True
-        if True in clipped:
-            flags |= StageFlag.TARGET_CLIPPED
         ta = _ZERO7
         if qd_target is None:
             tv = [0.0] * 7
+            lo_t, hi_t = self._lo_t, self._hi_t
+            for j in range(7):
+                if not lo_t[j] <= tq[j] <= hi_t[j]:
+                    flags |= self._clip_joint(j, tq, None, None)
         else:
-            given = _floats7(qd_target, "qd_target")
-            tv, vflag = self._target_velocity(list(given), tq, clipped)
-            flags |= vflag
+            tv = _floats7(qd_target, "qd_target")
             if qdd_target is not None:
-                ta, aflag = self._target_acceleration(_floats7(qdd_target, "qdd_target"), tv, given)
-                flags |= aflag
+                ta = _floats7(qdd_target, "qdd_target")
+            # A joint within the fast-path bounds (__init__) is left as it is, as the
+            # full clipping would leave it.
+            vlo, vhi, vfree, aroom = self._vlo, self._vhi, self._vfree, self._aroom
+            tal = None if qdd_target is None else ta
+            for j in range(7):
+                v, a = tv[j], ta[j]
+                if not (vlo[j] <= tq[j] <= vhi[j] and -vfree[j] <= v <= vfree[j]
+                        and -aroom[j] <= a <= aroom[j]):  # fmt: skip
+                    flags |= self._clip_joint(j, tq, tv, tal)
         rk = self._rk
         inp, out = self._inp, self._out
         q0, v0, a0 = self._state
@@ -429,100 +578,108 @@ class HardwareStage:
             result = int(self._otg.update(inp, out))
         except rk.RuckigError:
             result = RESULT_RAISED
-        accept = _NONE_ACCEPTED
+        rejected = _ALL
         if result in self._ok_results:
             q1, v1, a1 = out.new_position, out.new_velocity, out.new_acceleration
-            vtol, atol = self._vtol, self._atol
-            within = [
-                -vtol[j] <= v1[j] <= vtol[j] and -atol[j] <= a1[j] <= atol[j] for j in range(7)
-            ]
-            if False in within:
-                flags |= StageFlag.LIMIT_EXCEEDED
-            stops = self._joint_stop
-            slot = 0
-            while slot in stops:
-                slot += 1
-            err, inside = self._certify((q1, v1, a1), slot)
-            if err:
-                flags |= err
-            else:
-                accept = [within[j] and inside[j] for j in range(7)]
-                if False in inside:
+            rejected = None
+            vtol, atol, far_lo, far_hi = self._vtol, self._atol, self._far_lo, self._far_hi
+            for j in range(7):
+                x, v, a = q1[j], v1[j], a1[j]
+                if -vtol[j] <= v <= vtol[j] and -atol[j] <= a <= atol[j]:
+                    if far_lo[j] <= x <= far_hi[j] or self._certified(j, x, v, a):
+                        continue  # its stop lies within the position limits
                     flags |= StageFlag.POSITION_LIMIT
-                for j in range(7):
-                    if accept[j]:
-                        stops[j] = slot
-                        self._joint_t[j] = 0.0
+                else:
+                    flags |= StageFlag.LIMIT_EXCEEDED
+                    if not self._inside(j, x, v, a):
+                        flags |= StageFlag.POSITION_LIMIT
+                if rejected is None:
+                    rejected = [j]
+                else:
+                    rejected.append(j)
         else:
             flags |= StageFlag.RUCKIG_ERROR
             q1, v1, a1 = [0.0] * 7, [0.0] * 7, [0.0] * 7
-        accepted = False not in accept
-        if not accepted:
+        state = (q1, v1, a1)
+        if rejected is None:
+            self._origin = [state] * 7
+            self._joint_t = [0.0] * 7
+            accepted = True
+        else:
+            accepted = False
             flags |= StageFlag.FALLBACK
-            dt, pool, stops, times = self.dt, self._pool, self._joint_stop, self._joint_t
+            dt, origin, times = self.dt, self._origin, self._joint_t
+            amax, jmax, lo, hi = self._amax, self._jmax, self._lower, self._upper
             for j in range(7):
-                if not accept[j]:
-                    times[j] += dt
-                    p, v, a = pool[stops[j]].at_time(times[j])
-                    q1[j], v1[j], a1[j] = p[j], v[j], a[j]
-        lo, hi = self._lower, self._upper
-        for j in range(7):  # rounding guard only: the certified stop lies inside
-            x = q1[j]
-            if x < lo[j]:
-                q1[j] = lo[j]
-            elif x > hi[j]:
-                q1[j] = hi[j]
-        self._state = (q1, v1, a1)
+                if j not in rejected:
+                    origin[j] = state
+                    times[j] = 0.0
+                    continue
+                t = times[j] = times[j] + dt
+                o = origin[j]
+                x, v1[j], a1[j] = _stop_state(o[0][j], o[1][j], o[2][j], amax[j], jmax[j], t)
+                # Rounding guard only: the certified stop lies inside.
+                q1[j] = lo[j] if x < lo[j] else hi[j] if x > hi[j] else x
+        self._state = state
         inv_dt = self._inv_dt
-        jerk = [(a1[j] - a0[j]) * inv_dt for j in range(7)]
-        return _stage_result(
-            np.array(q1), np.array(v1), np.array(a1), np.array(jerk), flags, accepted, result
-        )
+        jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
+        arr = np.array((q1, v1, a1, jerk))
+        return _stage_result(arr[0], arr[1], arr[2], arr[3], flags, accepted, result)
 
-    def _target_velocity(self, tv: list, tq: list, clipped: list) -> tuple[list, int]:
-        """The target velocity, clipped (module docstring, step 1)."""
+    def _clip_joint(self, j: int, tq: list, tv: list | None, ta: list | None) -> int:
+        """Clip joint j's target position ``tq[j]``, velocity ``tv[j]`` and acceleration
+        ``ta[j]`` in place (None: not given) as the module docstring's step 1 and
+        :meth:`step` say; the flags."""
         flags = 0
-        vmax, amax, jmax = self._vmax, self._amax, self._jmax
-        lo, hi = self._lower, self._upper
-        for j in range(7):
-            v = tv[j]
-            if clipped[j] and v != 0.0:
-                tv[j] = 0.0
-                flags = StageFlag.VELOCITY_CLIPPED
-                continue
-            if v > vmax[j]:
-                v = tv[j] = vmax[j]
-                flags = StageFlag.VELOCITY_CLIPPED
-            elif v < -vmax[j]:
-                v = tv[j] = -vmax[j]
-                flags = StageFlag.VELOCITY_CLIPPED
+        x = tq[j]
+        clipped = True
+        if x < self._lo_t[j]:
+            tq[j] = self._lo_t[j]
+        elif x > self._hi_t[j]:
+            tq[j] = self._hi_t[j]
+        else:
+            clipped = False
+        if clipped:
+            flags = StageFlag.TARGET_CLIPPED
+        if tv is None:
+            return flags
+        given = v = tv[j]
+        vmax = self._vmax[j]
+        if clipped and v != 0.0:
+            v = tv[j] = 0.0
+            flags |= StageFlag.VELOCITY_CLIPPED
+        elif not clipped:
+            if v > vmax:
+                v = tv[j] = vmax
+                flags |= StageFlag.VELOCITY_CLIPPED
+            elif v < -vmax:
+                v = tv[j] = -vmax
+                flags |= StageFlag.VELOCITY_CLIPPED
             if v != 0.0:
-                d = _stopping_distance(abs(v), amax[j], jmax[j])
-                if (v > 0.0 and tq[j] + d > hi[j]) or (v < 0.0 and tq[j] - d < lo[j]):
-                    tv[j] = 0.0
-                    flags = StageFlag.VELOCITY_CLIPPED
-        return tv, flags
-
-    def _target_acceleration(self, ta: list, tv: list, given: list) -> tuple[list, int]:
-        """The target acceleration, clipped (:meth:`step`'s ``qdd_target``)."""
-        flags = 0
-        amax, jmax, vmax = self._amax, self._jmax, self._vmax
-        for j in range(7):
-            a = ta[j]
-            if tv[j] != given[j]:
-                if a != 0.0:
-                    flags = StageFlag.VELOCITY_CLIPPED
-                ta[j] = 0.0
-                continue
-            room = min(amax[j], math.sqrt(max(0.0, 2.0 * jmax[j] * (vmax[j] - abs(tv[j])))))
-            room *= 1.0 - LIMIT_RTOL
-            if a > room:
-                ta[j] = room
-                flags = StageFlag.VELOCITY_CLIPPED
-            elif a < -room:
-                ta[j] = -room
-                flags = StageFlag.VELOCITY_CLIPPED
-        return ta, flags
+                d = _stopping_distance(abs(v), self._amax[j], self._jmax[j])
+                if (v > 0.0 and tq[j] + d > self._upper[j]) or (
+                    v < 0.0 and tq[j] - d < self._lower[j]
+                ):
+                    v = tv[j] = 0.0
+                    flags |= StageFlag.VELOCITY_CLIPPED
+        if ta is None:
+            return flags
+        a = ta[j]
+        if v != given:
+            if a != 0.0:
+                flags |= StageFlag.VELOCITY_CLIPPED
+            ta[j] = 0.0
+            return flags
+        amax, jmax = self._amax[j], self._jmax[j]
+        room = min(amax, math.sqrt(max(0.0, 2.0 * jmax * (vmax - abs(v)))))
+        room *= 1.0 - LIMIT_RTOL
+        if a > room:
+            ta[j] = room
+            flags |= StageFlag.VELOCITY_CLIPPED
+        elif a < -room:
+            ta[j] = -room
+            flags |= StageFlag.VELOCITY_CLIPPED
+        return flags
 
     def run(self, q_targets, qd_targets=None) -> tuple[np.ndarray, np.ndarray]:
         """Step through a target sequence from the current state.
