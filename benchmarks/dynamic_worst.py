@@ -20,7 +20,10 @@
    and jerk fractions and their flange tracking of the task (the run's
    ``tracking_position``), then per replay the flange position error (achieved vs the
    interpolated commands) p99 and max, the 1 kHz stage's own lag (its output's flange
-   vs the interpolated commands'), torque saturation, per-joint error p99 and max.
+   vs the interpolated commands'), torque saturation, per-joint error p99 and max, and
+   the end-to-end error: the achieved flange vs the task's (``scenario.poses``) at the
+   tick where the reference reaches each sample's command (the replay's one sample of
+   latency left out), so a lag of the Avoider's stage behind the task counts too.
 
 Defaults: N = 100, S = 0 (the choice takes about a minute, each replay a few seconds,
 one core). ``--json`` writes every number (atomically; an existing file is replaced
@@ -39,6 +42,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 #: Scenarios listed in the choice's table (the largest peak acceleration first).
 TOP = 5
+#: The Avoider's stage starts at rest while the task already moves: the end-to-end
+#: error leaves out the first samples (as benchmarks/hardware_avoider.py does).
+START_SAMPLES = 20
 
 
 def choose(n: int, seed: int, progress=None) -> tuple[int, list[tuple[int, float, float]]]:
@@ -76,7 +82,7 @@ def replay(index: int, n: int, seed: int) -> dict:
         scenario_seed,
     )
     from elbowroom.kinematics.robot import Robot
-    from elbowroom.validation.dynamic import dynamic_replay
+    from elbowroom.validation.dynamic import PHYSICS_DT, dynamic_replay
 
     sc = random_scenario(scenario_seed(seed).spawn(n)[index], DEFAULT_SAMPLES, DEFAULT_DT)
     sc = sc.replace(robot=Robot.iiwa14())
@@ -94,8 +100,8 @@ def replay(index: int, n: int, seed: int) -> dict:
                 "acceleration_per_joint": ex.acceleration.round(6).tolist(),
             },
             "commands_task_tracking_m": {
-                "p99": float(np.percentile(tp, 99)),
-                "max": float(tp.max()),
+                "p99": float(np.percentile(tp[START_SAMPLES:], 99)),
+                "max": float(tp[START_SAMPLES:].max()),
             },
             "hardware_fallback_samples": len(rec.meta.get("hardware_fallback_samples", [])),
         }
@@ -107,6 +113,15 @@ def replay(index: int, n: int, seed: int) -> dict:
             summ["stage_lag_flange_m"] = {
                 "p99": float(np.percentile(lag, 99)),
                 "max": float(lag.max()),
+            }
+            k = round(rec.dt / PHYSICS_DT)
+            at = np.arange(len(rec.q)) * k + (k - 1)  # the reference equals q[n] there
+            task = np.linalg.norm(
+                robot.fk(rep.q[at])[:, :3, 3] - np.asarray(sc.poses)[:, :3, 3], axis=1
+            )[START_SAMPLES:]
+            summ["end_to_end_flange_m"] = {
+                "p99": float(np.percentile(task, 99)),
+                "max": float(task.max()),
             }
             res[key] = summ
         out[f"avoider_stage_{hs}"] = res
@@ -126,7 +141,8 @@ def _print(out: dict) -> None:
             f"Avoider hardware_stage={hs}: commands' peak acceleration {c['acceleration']:.3f}"
             f" and jerk {c['jerk']:.3f} of the limits (per joint acc"
             f" {' '.join(f'{x:.2f}' for x in c['acceleration_per_joint'])});"
-            f" fallbacks {res['hardware_fallback_samples']}; commands' flange vs the task:"
+            f" fallbacks {res['hardware_fallback_samples']}; commands' flange vs the task"
+            f" (after sample {START_SAMPLES}):"
             f" p99 {1e3 * res['commands_task_tracking_m']['p99']:.3f} mm,"
             f" max {1e3 * res['commands_task_tracking_m']['max']:.3f} mm"
         )
@@ -139,6 +155,11 @@ def _print(out: dict) -> None:
                 f" {100 * r['torque_saturated_share']:5.2f} % of ticks; stage lag p99"
                 f" {1e3 * r['stage_lag_flange_m']['p99']:7.3f} mm;"
                 f" stage fallbacks {r['stage_fallback_ticks']}"
+            )
+            e2e = r["end_to_end_flange_m"]
+            print(
+                f"    end to end (achieved vs the task): p99 {1e3 * e2e['p99']:7.3f} mm,"
+                f" max {1e3 * e2e['max']:7.3f} mm"
             )
             print("    joint error p99 mrad " + " ".join(f"{1e3 * x:7.3f}" for x in je["p99"]))
             print("    joint error max mrad " + " ".join(f"{1e3 * x:7.3f}" for x in je["max"]))

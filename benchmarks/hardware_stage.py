@@ -1,14 +1,16 @@
 """Per-step cost of the jerk-limited hardware stage beside ssik's seeded IK (a script).
 
 ``python benchmarks/hardware_stage.py [--passes N]``: runs ``run(paper_experiment(),
-"exact")`` once, then steps :class:`~elbowroom.control.hardware.HardwareStage`
-through its joint commands at the run's sample time (60 ms; target velocity the
-command's backward difference), as it would sit in ``Avoider.step``, and solves
-ssik's seeded IK (``iiwa7_ik``, ``max_solutions=1``, seed the previous command) on
-the run's target poses -- the two calls interleaved sample by sample so they share
-the machine's load, each timed alone with ``perf_counter_ns``. Also: the stage at
-1 kHz on the linearly interpolated commands (the dynamic replay's use), and the
-stage's fallbacks and the commands' limit use (finite differences) with and
+"exact")`` once, then steps two :class:`~elbowroom.control.hardware.HardwareStage`
+through its joint commands at the run's sample time (60 ms) and solves ssik's seeded
+IK (``iiwa7_ik``, ``max_solutions=1``, seed the previous command) on the run's target
+poses -- the three calls interleaved sample by sample so they share the machine's
+load, each timed alone with ``perf_counter_ns``. The stages: as ``Avoider._execute``
+drives it (``arrive_in_cycle=True``; target velocity and acceleration of the cubic
+through the last four commands, computed outside the timing), and time-optimal
+(``arrive_in_cycle=False``, target velocity the command's backward difference). Also:
+the stage at 1 kHz on the linearly interpolated commands (the dynamic replay's use),
+and the stage's fallbacks and the commands' limit use (finite differences) with and
 without it.
 """
 
@@ -50,13 +52,21 @@ def main(argv=None) -> int:
         man = ssik.Manipulator.from_prebuilt("iiwa7_ik")
     except ImportError:
         man = None
+    # Avoider._execute's targets: the cubic through the last four commands.
+    vel3 = np.zeros_like(q)
+    acc3 = np.zeros_like(q)
+    vel3[3:] = (11.0 * q[3:] - 18.0 * q[2:-1] + 9.0 * q[1:-2] - 2.0 * q[:-3]) / (6.0 * dt)
+    acc3[3:] = (2.0 * q[3:] - 5.0 * q[2:-1] + 4.0 * q[1:-2] - q[:-3]) / (dt * dt)
     stage = HardwareStage(robot, dt)
+    avoider_stage = HardwareStage(robot, dt, arrive_in_cycle=True)
     t_stage: list[int] = []
+    t_av: list[int] = []
     t_ik: list[int] = []
-    fallbacks = 0
+    fallbacks = av_fallbacks = 0
     out = np.empty_like(q)
     for _ in range(args.passes):
         stage.reset(q[0])
+        avoider_stage.reset(q[0])
         for i in range(len(q)):
             if man is not None:
                 seed = q[i - 1] if i else q[0]
@@ -69,12 +79,25 @@ def main(argv=None) -> int:
             t_stage.append(time.perf_counter_ns() - t0)
             fallbacks += bool(res.flags & StageFlag.FALLBACK)
             out[i] = res.q
+            if i >= 3:
+                v3, a3 = vel3[i], acc3[i]
+                t0 = time.perf_counter_ns()
+                res = avoider_stage.step(qi, v3, a3)
+                t_av.append(time.perf_counter_ns() - t0)
+            else:
+                res = avoider_stage.step(qi, vi)
+            av_fallbacks += bool(res.flags & StageFlag.FALLBACK)
     print(machine_info() if callable(machine_info) else "")
     print(f"paper experiment, exact method, {len(q)} samples at dt = {dt} s, {args.passes} passes")
-    print(f"stage step at the run's rate:  {_stats(t_stage)}; fallbacks {fallbacks}")
+    print(f"stage step as in Avoider:      {_stats(t_av)}; fallbacks {av_fallbacks}")
+    print(f"stage step, time-optimal:      {_stats(t_stage)}; fallbacks {fallbacks}")
     if man is not None:
         print(f"ssik seeded IK, same loop:     {_stats(t_ik)}")
-        print(f"ratio of medians (stage / ssik): {np.median(t_stage) / np.median(t_ik):.2f}")
+        print(
+            "ratio of medians to ssik's: as in Avoider"
+            f" {np.median(t_av) / np.median(t_ik):.2f}, time-optimal"
+            f" {np.median(t_stage) / np.median(t_ik):.2f}"
+        )
     raw, staged = limit_excess(q, dt, robot), limit_excess(out, dt, robot)
     for name, ex in (("commands", raw), ("stage output", staged)):
         print(

@@ -717,3 +717,34 @@ def test_limit_excess_errors():
         limit_excess(np.zeros((5, 7)), -1.0, ROBOT)
     with pytest.raises(InputError, match="robot: expected a Robot"):
         limit_excess(np.zeros((5, 7)), DT, None)
+
+
+def test_step_cubic_is_step_with_the_cubic_differences():
+    """step_cubic equals step with the numpy third-order differences, bitwise."""
+    rng = np.random.default_rng(3)
+    dt = 0.05
+    a, b = HardwareStage(ROBOT, dt, arrive_in_cycle=True), HardwareStage(ROBOT, dt, True)
+    a.reset(np.zeros(7))
+    b.reset(np.zeros(7))
+    hist = [np.zeros(7)] * 3
+    for _ in range(200):
+        q = hist[0] + rng.normal(0.0, 0.02, 7)
+        vel = (11.0 * q - 18.0 * hist[0] + 9.0 * hist[1] - 2.0 * hist[2]) * (1.0 / (6.0 * dt))
+        acc = (2.0 * q - 5.0 * hist[0] + 4.0 * hist[1] - hist[2]) * (1.0 / (dt * dt))
+        ra, rb = a.step_cubic(q, *hist), b.step(q, vel, acc)
+        for f in ("q", "qd", "qdd", "jerk"):
+            assert np.array_equal(getattr(ra, f), getattr(rb, f))
+        assert (ra.flags, ra.ok, ra.result) == (rb.flags, rb.ok, rb.result)
+        hist = [q, hist[0], hist[1]]
+
+
+def test_step_cubic_errors():
+    stage = HardwareStage(ROBOT, DT)
+    with pytest.raises(InputError, match=r"state: .*call reset"):
+        stage.step_cubic(*[np.zeros(7)] * 4)
+    stage.reset(np.zeros(7))
+    for k, name in enumerate(("q_target", "q_last", "q_last2", "q_last3")):
+        args = [np.zeros(7)] * 4
+        args[k] = np.r_[np.inf, np.zeros(6)]
+        with pytest.raises(InputError, match=f"{name}: contains 1 non-finite"):
+            stage.step_cubic(*args)

@@ -404,6 +404,13 @@ class HardwareStage:
         ]
         self._far_lo = [lo + d for lo, d in zip(self._lower, reach, strict=True)]
         self._far_hi = [hi - d for hi, d in zip(self._upper, reach, strict=True)]  # fmt: skip
+        # The same bounds per joint, for the loops of step (one tuple unpacked per joint
+        # is cheaper than a list lookup per bound).
+        self._target_bounds = tuple(zip(range(7), self._vfree, self._aroom, self._vlo,
+            self._vhi, self._lo_t, self._hi_t, self._amax, self._jmax, self._lower,
+            self._upper, strict=True))  # fmt: skip
+        self._state_bounds = tuple(zip(range(7), self._vtol, self._atol, self._far_lo,
+            self._far_hi, strict=True))  # fmt: skip
         self._otg = rk.Ruckig(7, self.dt)
         self._inp = rk.InputParameter(7)
         self._out = rk.OutputParameter(7)
@@ -544,27 +551,75 @@ class HardwareStage:
         if self._state is None:
             raise InputError("state: the stage has no state yet; call reset(q) first")
         tq = _floats7(q_target, "q_target")
-        flags = 0
-        ta = _ZERO7
         if qd_target is None:
+            return self._advance(tq, None, None)
+        tv = _floats7(qd_target, "qd_target")
+        ta = None if qdd_target is None else _floats7(qdd_target, "qdd_target")
+        return self._advance(tq, tv, ta)
+
+    def step_cubic(self, q_target, q_last, q_last2, q_last3) -> StageResult:
+        """:meth:`step` towards ``q_target`` with the target velocity and acceleration of
+        the cubic through the last four commands (third-order backward differences at
+        the cycle time ``dt``): ``qd = (11 q - 18 q1 + 9 q2 - 2 q3) / (6 dt)``, ``qdd =
+        (2 q - 5 q1 + 4 q2 - q3) / dt^2`` (``Avoider``'s use; in plain floats, the same
+        operations in the same order as with numpy arrays, so bitwise the same).
+
+        Parameters
+        ----------
+        q_target, q_last, q_last2, q_last3 : arrays, shape (7,)
+            This command and the three before it, rad.
+
+        Returns
+        -------
+        StageResult
+
+        Raises
+        ------
+        InputError
+            A wrongly shaped or non-finite argument, or a step before :meth:`reset`.
+        """
+        if self._state is None:
+            raise InputError("state: the stage has no state yet; call reset(q) first")
+        tq = _floats7(q_target, "q_target")
+        q1 = _floats7(q_last, "q_last")
+        q2 = _floats7(q_last2, "q_last2")
+        q3 = _floats7(q_last3, "q_last3")
+        cv, ca = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
+        z = zip(tq, q1, q2, q3, strict=True)
+        tv = [(11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv for x, a, b, c in z]
+        z = zip(tq, q1, q2, q3, strict=True)
+        ta = [(2.0 * x - 5.0 * a + 4.0 * b - c) * ca for x, a, b, c in z]
+        return self._advance(tq, tv, ta)
+
+    def _advance(self, tq: list, tv: list | None, ta: list | None) -> StageResult:
+        """:meth:`step` from validated lists of 7 floats (modified in place)."""
+        flags = 0
+        if tv is None:
             tv = [0.0] * 7
+            ta = _ZERO7
             lo_t, hi_t = self._lo_t, self._hi_t
             for j in range(7):
                 if not lo_t[j] <= tq[j] <= hi_t[j]:
                     flags |= self._clip_joint(j, tq, None, None)
         else:
-            tv = _floats7(qd_target, "qd_target")
-            if qdd_target is not None:
-                ta = _floats7(qdd_target, "qdd_target")
             # A joint within the fast-path bounds (__init__) is left as it is, as the
             # full clipping would leave it.
-            vlo, vhi, vfree, aroom = self._vlo, self._vhi, self._vfree, self._aroom
-            tal = None if qdd_target is None else ta
-            for j in range(7):
-                v, a = tv[j], ta[j]
-                if not (vlo[j] <= tq[j] <= vhi[j] and -vfree[j] <= v <= vfree[j]
-                        and -aroom[j] <= a <= aroom[j]):  # fmt: skip
-                    flags |= self._clip_joint(j, tq, tv, tal)
+            tal = ta
+            if ta is None:
+                ta = _ZERO7
+            for (j, vf, ar, vl, vh, lt, ht, am, jm, lo, hi), x, v, a in zip(
+                self._target_bounds, tq, tv, ta, strict=True
+            ):
+                if -vf <= v <= vf and -ar <= a <= ar:
+                    if vl <= x <= vh:
+                        continue
+                    if lt <= x <= ht:  # only the stopping distance can decide
+                        if v == 0.0:
+                            continue
+                        d = _stopping_distance(abs(v), am, jm)
+                        if x + d <= hi if v > 0.0 else x - d >= lo:
+                            continue
+                flags |= self._clip_joint(j, tq, tv, tal)
         rk = self._rk
         inp, out = self._inp, self._out
         q0, v0, a0 = self._state
@@ -582,11 +637,9 @@ class HardwareStage:
         if result in self._ok_results:
             q1, v1, a1 = out.new_position, out.new_velocity, out.new_acceleration
             rejected = None
-            vtol, atol, far_lo, far_hi = self._vtol, self._atol, self._far_lo, self._far_hi
-            for j in range(7):
-                x, v, a = q1[j], v1[j], a1[j]
-                if -vtol[j] <= v <= vtol[j] and -atol[j] <= a <= atol[j]:
-                    if far_lo[j] <= x <= far_hi[j] or self._certified(j, x, v, a):
+            for (j, vt, at, fl, fh), x, v, a in zip(self._state_bounds, q1, v1, a1, strict=True):
+                if -vt <= v <= vt and -at <= a <= at:
+                    if fl <= x <= fh or self._certified(j, x, v, a):
                         continue  # its stop lies within the position limits
                     flags |= StageFlag.POSITION_LIMIT
                 else:
@@ -623,8 +676,8 @@ class HardwareStage:
         self._state = state
         inv_dt = self._inv_dt
         jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
-        arr = np.array((q1, v1, a1, jerk))
-        return _stage_result(arr[0], arr[1], arr[2], arr[3], flags, accepted, result)
+        arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
+        return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
 
     def _clip_joint(self, j: int, tq: list, tv: list | None, ta: list | None) -> int:
         """Clip joint j's target position ``tq[j]``, velocity ``tv[j]`` and acceleration
@@ -734,12 +787,16 @@ def _vector(value, name: str) -> np.ndarray:
 
 def _floats7(value, name: str) -> list:
     """A list of 7 finite floats (fast path for float64 arrays of shape (7,))."""
-    if type(value) is np.ndarray and value.shape == (7,) and value.dtype == np.float64:
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (7,):
         vals = value.tolist()
-        total = vals[0] + vals[1] + vals[2] + vals[3] + vals[4] + vals[5] + vals[6]
-        if total - total == 0.0:  # NaN or Inf anywhere makes this NaN
+        total = sum(vals)
+        if total - total == 0.0:  # NaN or Inf anywhere (or an overflow: slow path) gives NaN
             return vals
     return _vector(value, name).tolist()
+
+
+#: The native float64 dtype (an identity check; any other dtype takes the slow path).
+_F64 = np.dtype(np.float64)
 
 
 # --------------------------------------------------------------------------- check
