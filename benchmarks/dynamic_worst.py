@@ -25,6 +25,8 @@
    tick where the reference reaches each sample's command (the replay's one sample of
    latency left out), so a lag of the Avoider's stage behind the task counts too.
 
+``--paper`` replays the paper's experiment the same way (no choice, no preview).
+
 Defaults: N = 100, S = 0 (the choice takes about a minute, each replay a few seconds,
 one core). ``--json`` writes every number (atomically; an existing file is replaced
 only with ``--force``).
@@ -71,8 +73,10 @@ def choose(n: int, seed: int, progress=None) -> tuple[int, list[tuple[int, float
     return best, rows
 
 
-def replay(index: int, n: int, seed: int) -> dict:
-    """The four replays of scenario ``index`` (module docstring, step 2), JSON-ready."""
+def replay(index: int | None, n: int, seed: int, paper: bool = False) -> dict:
+    """The four replays of scenario ``index`` (module docstring, step 2), JSON-ready;
+    ``paper``: of the paper's experiment instead (``run`` without the preview, as
+    benchmarks/hardware_avoider.py runs it)."""
     from elbowroom import run
     from elbowroom.control.hardware import limit_excess
     from elbowroom.experiments.randomized import (
@@ -84,13 +88,21 @@ def replay(index: int, n: int, seed: int) -> dict:
     from elbowroom.kinematics.robot import Robot
     from elbowroom.validation.dynamic import PHYSICS_DT, dynamic_replay
 
-    sc = random_scenario(scenario_seed(seed).spawn(n)[index], DEFAULT_SAMPLES, DEFAULT_DT)
+    if paper:
+        from elbowroom import paper_experiment
+
+        sc = paper_experiment()
+        name = "the paper's experiment"
+    else:
+        sc = random_scenario(scenario_seed(seed).spawn(n)[index], DEFAULT_SAMPLES, DEFAULT_DT)
+        name = f"scenario {index} of the first {n} (seed {seed})"
     sc = sc.replace(robot=Robot.iiwa14())
     robot = sc.robot
-    out = {"scenario": {"seed": seed, "index": index, "of": n, "samples": sc.n_steps,
-                        "dt_s": sc.dt, "robot": robot.name}}  # fmt: skip
+    out = {"scenario": {"name": name, "seed": seed, "index": index, "of": n,
+                        "samples": sc.n_steps, "dt_s": sc.dt, "robot": robot.name,
+                        "preview": not paper}}  # fmt: skip
     for hs in (False, True):
-        rec = run(sc, "exact", preview=True, hardware_stage=hs)
+        rec = run(sc, "exact", preview=not paper, hardware_stage=hs)
         ex = limit_excess(rec.q, rec.dt, robot)
         tp = np.asarray(rec.tracking_position)
         res = {
@@ -131,8 +143,8 @@ def replay(index: int, n: int, seed: int) -> dict:
 def _print(out: dict) -> None:
     s = out["scenario"]
     print(
-        f"scenario {s['index']} of the first {s['of']} (seed {s['seed']}) on {s['robot']},"
-        f" {s['samples']} samples at {s['dt_s']} s, exact method with the task preview"
+        f"{s['name']} on {s['robot']}, {s['samples']} samples at {s['dt_s']} s, exact method"
+        f" {'with' if s['preview'] else 'without'} the task preview"
     )
     for hs in (False, True):
         res = out[f"avoider_stage_{hs}"]
@@ -170,6 +182,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", type=int, default=100, help="scenarios to choose from")
     ap.add_argument("--seed", type=int, default=0, help="evaluate's seed")
     ap.add_argument("--index", type=int, default=None, help="replay this scenario, no choice")
+    ap.add_argument("--paper", action="store_true", help="replay the paper's experiment instead")
     ap.add_argument("--json", type=Path, default=None, help="write every number here")
     ap.add_argument("--force", action="store_true", help="replace an existing --json file")
     args = ap.parse_args(argv)
@@ -181,13 +194,13 @@ def main(argv=None) -> int:
         ap.error(f"--json: {args.json} exists; pass --force to replace it")
     rows = None
     index = args.index
-    if index is None:
+    if index is None and not args.paper:
         index, rows = choose(args.scenarios, args.seed)
         print(f"peak joint acceleration of the exact commands as a fraction of the limits,"
               f" the {TOP} largest of {args.scenarios} scenarios (seed {args.seed}):")  # fmt: skip
         for i, acc, jerk in sorted(rows, key=lambda r: (-r[1], r[0]))[:TOP]:
             print(f"  scenario {i:4d}: acceleration {acc:.3f}, jerk {jerk:.3f}")
-    out = replay(index, args.scenarios, args.seed)
+    out = replay(index, args.scenarios, args.seed, paper=args.paper)
     if rows is not None:
         out["choice"] = [{"index": i, "acceleration": a, "jerk": j} for i, a, j in rows]
     _print(out)

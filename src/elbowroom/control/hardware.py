@@ -61,11 +61,16 @@ include position 0 (ruckig 0.19.4: a stop from 1.65 rad reports a minimum of 0.0
 harmless where 0 lies inside the limits (every iiwa joint) and avoided by the closed
 form.
 
-Cost (``benchmarks/hardware_stage.py``, the paper experiment's exact commands at
-60 ms as ``Avoider`` sends them): one Ruckig ``update`` (about 9 us) and the Python
-around it. The target's clipping, the certificate and the committed stop each have
-a fast path that decides exactly as the full computation: the clipping computes only
-joints near a bound, the certificate computes the stop only near a position limit.
+Cost: one Ruckig ``update`` (about 9 us) and the Python around it; the target's
+clipping and the certificate each have a fast path that decides exactly as the full
+computation (the clipping computes only joints near a bound, the certificate
+computes the stop only near a position limit), and :meth:`HardwareStage.step_cubic`
+takes ``Avoider``'s last four commands and forms the target velocity and
+acceleration in plain floats. Measured with ``benchmarks/hardware_stage.py`` (the
+paper experiment's exact commands at 60 ms, 5 passes, load average about 3.5 on 2
+cores): median 23.7 us a step as ``Avoider`` drives it, beside ssik's seeded IK
+median 23.4 us in the same loop (with the second Ruckig call and the per-joint Python
+before: 33.4 us beside 24.5 us).
 
 References
 ----------
