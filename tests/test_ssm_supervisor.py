@@ -22,6 +22,7 @@ from elbowroom.ssm import (
     run_supervised,
     separation,
 )
+from elbowroom.ssm.separation import arm_angle_part
 
 ROBOT = Robot.iiwa7()
 DT = 0.05
@@ -290,7 +291,8 @@ def test_random_scenes_with_garbage_frames(seed, method):
         if prev is not None and clean:
             # S_p of the command without the supervisor's braking plan (a lower bound
             # of its own S_p): pairs inside it are inside the supervisor's too.
-            sp = separation(ROBOT, res.q, res.qd, humans, P).protective
+            qd_alpha = arm_angle_part(ROBOT, res.q, prev.q, DT)
+            sp = separation(ROBOT, res.q, res.qd, humans, P, qd_alpha=qd_alpha).protective
             before = _dense_separation(prev.q, humans)
             after = _dense_separation(res.q, humans)
             towards = (after < sp - SAMPLING) & (after < before - 2 * SAMPLING)

@@ -47,7 +47,7 @@ from ..kinematics.closed_form import IKStatus
 from ..ssm.driver import run_supervised
 from ..ssm.parameters import SSMParameters
 from ..ssm.scaling import TaskPath
-from ..ssm.separation import separation
+from ..ssm.separation import arm_angle_part, separation
 from ..ssm.supervisor import HALTED
 from .randomized import random_scenario, scenario_seed
 
@@ -64,9 +64,10 @@ WRIST_FLANGE = 3
 TARGET_LOSS_RATIO = 1.0 / 3.0
 
 
-def _pairs(robot, q, qd, segs, radius, params):
-    """S (4, K) and S_p (4, K) at q, qd of the finite elements ``segs`` (K, 2, 3)."""
-    res = separation(robot, q, qd, segs, params, radius)
+def _pairs(robot, q, qd, segs, radius, params, qd_alpha=None):
+    """S (4, K) and S_p (4, K) at q, qd (arm-angle part ``qd_alpha``) of the finite
+    elements ``segs`` (K, 2, 3)."""
+    res = separation(robot, q, qd, segs, params, radius, qd_alpha=qd_alpha)
     return res.separation, res.protective
 
 
@@ -88,7 +89,8 @@ def ssm_metrics(sc, run, params: SSMParameters) -> dict:
         radius = None if rad_all is None else np.asarray(rad_all)[valid]
         if k >= 1:
             qd = (q[k] - q[k - 1]) / dt
-            s_now, sp_now = _pairs(robot, q[k], qd, segs, radius, params)
+            qd_alpha = arm_angle_part(robot, q[k], q[k - 1], dt, sc.config)
+            s_now, sp_now = _pairs(robot, q[k], qd, segs, radius, params, qd_alpha)
             s_prev, _ = _pairs(robot, q[k - 1], np.zeros(7), segs, radius, params)
             towards[k] = bool(np.any((s_now < sp_now) & (s_now < s_prev - CLOSER_TOL)))
         if run.rate[k] < 1.0 and run.progress[k] < path.duration:

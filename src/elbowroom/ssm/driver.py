@@ -168,5 +168,7 @@ def _margins(scenario, q: np.ndarray) -> np.ndarray:
     pts = _k.key_points(scenario.robot.geometry, q)
     valid = np.all(np.isfinite(segs), axis=(-2, -1))
     segs_f = np.where(valid[..., None, None], segs, 0.0)
-    m = scenario.safety.segment_margin(pts[:, 0], pts[:, 1], pts[:, 2], segs_f).margin
+    m = scenario.safety.segment_margin(
+        pts[:, 0], pts[:, 1], pts[:, 2], segs_f, scenario.obstacle_radius
+    ).margin
     return np.where(valid, m, np.inf).min(axis=-1)

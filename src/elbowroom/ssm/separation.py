@@ -17,8 +17,8 @@ negative: the capsules overlap). The protective separation distance of the pair
 
 .. math::
 
-    S_{p,ik} = \underbrace{v_h (T_r + T_{s,i})}_{S_h}
-             + \underbrace{\max(0, v_{ik}) T_r}_{S_r} + S_{s,i} + C + Z_d + Z_r,
+    S_{p,ik} = \underbrace{v_h (T_r + T_{s,ik})}_{S_h}
+             + \underbrace{\max(0, v_{ik}) T_r}_{S_r} + S_{s,ik} + C + Z_d + Z_r,
 
 - :math:`v_{ik} = \dot c_r \cdot n`, :math:`n = (c_h - c_r)/\|c_h - c_r\|`: the speed of
   the link's closest point towards the person (directional; moving away counts 0).
@@ -28,24 +28,42 @@ negative: the capsules overlap). The protective separation distance of the pair
   closest point at parameter :math:`u` of the axis :math:`[a, b]` is exact; the rate of
   the capsule distance is the axis points' relative velocity along :math:`n`, so the
   axis points stand for the capsule surface.
-- :math:`T_{s,i} = \max_{j \in J_i} |\dot q_j| / (\eta\, \ddot q_{max,j})`: the stopping
-  time of link :math:`i`, over the joints :math:`J_i` that move it (:math:`R_{ij} > 0`).
-  Each joint braking at its share :math:`\eta` (``braking_share``) of its acceleration
-  limit would stop in :math:`|\dot q_j|/(\eta \ddot q_{max,j})`; a stop that keeps the
-  flange on its path stops all joints together, so the slowest joint sets the time
-  (the base-shoulder link never moves: :math:`T_{s,0} = 0`).
-- :math:`S_{s,i} = \tfrac{T_s}{2} \sum_j R_{ij} |\dot q_j|`: the stopping distance of link
-  :math:`i`. During a path-synchronized stop at constant rate deceleration joint
-  :math:`j` turns by :math:`|\dot q_j| T_{s,i} / 2`; a point of link :math:`i` moves by at
-  most :math:`\sum_j R_{ij} |\Delta q_j|`, where :math:`R_{ij}` bounds the distance of
+- The joint velocity splits into the task part and the arm-angle part,
+  :math:`\dot q = \dot q_\tau + \dot q_\alpha` (``qd_alpha``: the self-motion of the
+  elbow at a fixed flange pose; default 0: all of :math:`\dot q` is task motion). The
+  task part is stopped by the protective stop along the path, the arm-angle part by the
+  elbow's own braking; the shoulder and the wrist centre stay where they are under the
+  arm angle's motion, so :math:`\dot q_\alpha` moves only the shoulder-elbow and
+  elbow-wrist links (the point velocities are computed from it, not assumed).
+- :math:`T_{s,i} = \max_{j \in J_i} |\dot q_{\tau,j}| / (\eta\, \ddot q_{max,j})`: the task
+  stopping time of link :math:`i`, over the joints :math:`J_i` that move it
+  (:math:`R_{ij} > 0`). Each joint braking at its share :math:`\eta` (``braking_share``)
+  of its acceleration limit would stop in :math:`|\dot q_j|/(\eta \ddot q_{max,j})`; a
+  stop that keeps the flange on its path stops all joints together, so the slowest joint
+  sets the time (the base-shoulder link never moves: :math:`T_{s,0} = 0`).
+- :math:`T_\alpha = \max_j |\dot q_{\alpha,j}| / ((1-\eta)\, \ddot q_{max,j})`: the elbow's
+  stopping time on the acceleration the task's stop leaves (:math:`\eta = 1` leaves
+  none: a moving elbow then cannot be stopped in the plan, :math:`T_\alpha = \infty`).
+- :math:`S_{s,ik} = \tfrac{T_{s,i}}{2} \sum_j R_{ij} |\dot q_{\tau,j}|
+  + \tfrac{T_\alpha}{2} \max(0, v_{\alpha,ik})`: the stopping distance. Task part: during
+  a path-synchronized stop at constant rate deceleration joint :math:`j` turns by
+  :math:`|\dot q_j| T_{s,i} / 2`; a point of link :math:`i` moves by at most
+  :math:`\sum_j R_{ij} |\Delta q_j|`, where :math:`R_{ij}` bounds the distance of
   any point of link :math:`i` from joint :math:`j`'s axis in every configuration
   (:func:`lever_arms`: the chain length from the joint's centre, 0 for a joint whose
-  axis is the link's own axis). This is conservative three ways: it bounds the
-  path length, not only the motion towards the person; the lever arms hold for the
-  whole braking motion, whatever the configuration; and every joint's speed, also the
-  arm angle's (escaping) motion, is counted as if it continued the stop.
-- :math:`S_h = v_h (T_r + T_{s,i})`: the person approaching at ``human_speed`` while the
-  robot reacts and stops.
+  axis is the link's own axis): a bound of the path length, not only the motion towards
+  the person, that holds for the whole braking motion. Arm-angle part: the elbow
+  braking at constant deceleration travels :math:`v_{\alpha,ik} T_\alpha / 2` towards
+  element :math:`k` (:math:`v_{\alpha,ik}` the arm-angle part of :math:`v_{ik}`), to
+  first order; an elbow escaping from the element (:math:`v_{\alpha,ik} \le 0`) adds
+  nothing. The arc's curvature (an escape that turns towards the person before it
+  stops) is not in this first-order term: the supervisor checks the elbow's planned stop
+  itself (:meth:`~elbowroom.ssm.Supervisor.step`).
+- :math:`S_h = v_h (T_r + T_{s,ik})`, :math:`T_{s,ik} = \max(T_{s,i}, T_\alpha)` where the
+  elbow's part moves link :math:`i` towards element :math:`k` (:math:`v_{\alpha,ik} > 0`),
+  else :math:`T_{s,i}`: the person approaching at ``human_speed`` while the parts of the
+  robot that approach them react and stop (a part moving away need not stop, ISO/TS
+  15066 5.5.4 restricts motion towards the person).
 
 At rest (:math:`\dot q = 0`): :math:`S_p = v_h T_r + C + Z_d + Z_r`.
 
@@ -70,6 +88,8 @@ from .parameters import N_LINKS, SSMParameters
 
 __all__ = [
     "COINCIDENT",
+    "alpha_stopping_time",
+    "arm_angle_part",
     "LINK_NAMES",
     "SeparationResult",
     "lever_arms",
@@ -166,12 +186,14 @@ class SeparationResult:
         S_p, m.
     speed_towards : array (4, K)
         Speed of the link's closest point towards the element, m/s (negative: away).
-    s_h, s_r : array (4, K)
-        The person's and the robot's terms, m.
-    s_s : array (4,)
-        Stopping distance per link, m.
+    s_h, s_r, s_s : array (4, K)
+        The person's and the robot's terms and the stopping distance, m.
     stopping_time : array (4,)
-        T_s per link, s.
+        T_s per link of the task part, s.
+    alpha_stopping_time : float
+        T_alpha, the elbow's own stopping time, s (0: the arm angle at rest).
+    speed_towards_alpha : array (4, K)
+        The arm-angle part of ``speed_towards``, m/s.
     robot_point, human_point : array (4, K, 3)
         Closest points of the axes, base frame, m.
     worst : tuple of int
@@ -188,6 +210,8 @@ class SeparationResult:
     robot_point: np.ndarray
     human_point: np.ndarray
     worst: tuple[int, int]
+    alpha_stopping_time: float = 0.0
+    speed_towards_alpha: np.ndarray | None = None
 
     @property
     def slack(self) -> float:
@@ -213,6 +237,7 @@ def separation(
     params: SSMParameters,
     extra_radius=None,
     min_stopping_time: float = 0.0,
+    qd_alpha=None,
 ) -> SeparationResult:
     """S and S_p for every robot link and human element (module docstring).
 
@@ -233,6 +258,9 @@ def separation(
         s (>= 0): a lower bound of :math:`T_{s,i}` for every moving link, for a
         controller that stops more slowly than its joints could (the supervisor's
         path-synchronized stop at its rate deceleration). S_s and S_h use it.
+    qd_alpha : array, shape (7,), optional
+        The arm-angle part of ``qd``, rad/s (module docstring): the joint velocity of the
+        elbow's self-motion at the flange pose. Default: zero (all task motion).
 
     Returns
     -------
@@ -260,8 +288,18 @@ def separation(
         h = np.repeat(h[:, None, :], 2, axis=1)
     if h.ndim != 3 or h.shape[1:] != (2, 3):
         raise InputError(f"humans: expected shape (K, 2, 3) or (K, 3), got {h.shape}")
+    if qd_alpha is None:
+        qd_alpha = np.zeros(7)
+    qd_alpha = as_float_array(qd_alpha, "qd_alpha", (7,))
+    if qd_alpha.shape != (7,):
+        raise InputError(f"qd_alpha: expected shape (7,), got {qd_alpha.shape}")
+    if not (np.isfinite(min_stopping_time) and min_stopping_time >= 0.0):
+        raise InputError(f"min_stopping_time: must be >= 0 s, got {min_stopping_time!r}")
+    qd_task = qd - qd_alpha
+    moving_alpha = bool(np.any(qd_alpha != 0.0))
     links = link_segments(robot, q)  # (4, 2, 3)
-    vel = link_point_velocities(robot, q, qd)  # (4, 2, 3)
+    vel_task = link_point_velocities(robot, q, qd_task)  # (4, 2, 3)
+    vel_alpha = link_point_velocities(robot, q, qd_alpha) if moving_alpha else None
     pair = _segment_segment(
         links[:, None, 0], links[:, None, 1], h[None, :, 0], h[None, :, 1]
     )  # (4, K)
@@ -276,25 +314,39 @@ def separation(
         r_h = r_h + extra[None, :]
     sep = pair.distance - radii - r_h
     u = pair.s[..., None]
-    v_point = (1.0 - u) * vel[:, None, 0] + u * vel[:, None, 1]  # (4, K, 3)
     diff = pair.c_q - pair.c_p
     touching = pair.distance <= COINCIDENT
     n = diff / np.where(touching, 1.0, pair.distance)[..., None]
-    towards = np.where(
-        touching, np.linalg.norm(v_point, axis=-1), np.einsum("ikx,ikx->ik", v_point, n)
-    )
-    brake = params.braking_share * robot.max_acceleration
+
+    def towards_of(vel):
+        v_point = (1.0 - u) * vel[:, None, 0] + u * vel[:, None, 1]  # (4, K, 3)
+        return np.where(
+            touching, np.linalg.norm(v_point, axis=-1), np.einsum("ikx,ikx->ik", v_point, n)
+        )
+
+    towards_task = towards_of(vel_task)
+    towards_alpha = towards_of(vel_alpha) if moving_alpha else np.zeros_like(towards_task)
+    # The closest point's velocity is affine in the joint velocity: the parts add up.
+    towards = towards_task + towards_alpha
+    eta = params.braking_share
+    brake = eta * robot.max_acceleration
     levers = lever_arms(robot)
-    t_s = np.max(np.where(levers > 0.0, np.abs(qd) / brake, 0.0), axis=1)  # (4,)
-    sweep = levers @ np.abs(qd)  # (4,) bound of each link's point speeds, m/s
-    if not (np.isfinite(min_stopping_time) and min_stopping_time >= 0.0):
-        raise InputError(f"min_stopping_time: must be >= 0 s, got {min_stopping_time!r}")
+    t_s = np.max(np.where(levers > 0.0, np.abs(qd_task) / brake, 0.0), axis=1)  # (4,)
+    sweep = levers @ np.abs(qd_task)  # (4,) bound of each link's point speeds, m/s
     t_s = np.where(sweep > 0.0, np.maximum(t_s, min_stopping_time), t_s)
-    s_s = 0.5 * t_s * sweep  # (4,)
-    s_h = np.repeat((params.human_speed * (params.reaction_time + t_s))[:, None], h.shape[0], 1)
+    s_s = np.repeat((0.5 * t_s * sweep)[:, None], h.shape[0], 1)  # (4, K)
+    t_pair = np.repeat(t_s[:, None], h.shape[0], 1)
+    t_alpha = 0.0
+    if moving_alpha:
+        t_alpha = alpha_stopping_time(robot, qd_alpha, eta)
+        approach = towards_alpha > 0.0
+        with np.errstate(invalid="ignore"):  # inf * 0 where the elbow does not approach
+            s_s = s_s + np.where(approach, 0.5 * t_alpha * towards_alpha, 0.0)
+        t_pair = np.where(approach, np.maximum(t_pair, t_alpha), t_pair)
+    s_h = params.human_speed * (params.reaction_time + t_pair)
     s_r = np.maximum(towards, 0.0) * params.reaction_time
     const = params.intrusion + params.human_uncertainty + params.robot_uncertainty
-    s_p = s_h + s_r + s_s[:, None] + const
+    s_p = s_h + s_r + s_s + const
     worst = (-1, -1)
     if sep.size:
         flat = int(np.argmin(sep - s_p))
@@ -302,4 +354,91 @@ def separation(
     return SeparationResult(
         separation=sep, protective=s_p, speed_towards=towards, s_h=s_h, s_r=s_r, s_s=s_s,
         stopping_time=t_s, robot_point=pair.c_p, human_point=pair.c_q, worst=worst,
+        alpha_stopping_time=t_alpha, speed_towards_alpha=towards_alpha,
     )  # fmt: skip
+
+
+def alpha_stopping_time(robot: Robot, qd_alpha, braking_share: float) -> float:
+    r"""The elbow's stopping time :math:`T_\alpha` (module docstring), s.
+
+    Each joint's arm-angle part braking at the share :math:`1 - \eta` of its
+    acceleration limit the task's stop leaves; the slowest joint sets the time.
+    ``inf`` where the elbow moves and :math:`\eta = 1`; 0 at rest.
+
+    Parameters
+    ----------
+    robot : Robot
+    qd_alpha : array, shape (7,)
+        The arm-angle part of the joint velocity, rad/s.
+    braking_share : float
+        :math:`\eta` in (0, 1].
+
+    Examples
+    --------
+    >>> from elbowroom import Robot
+    >>> robot = Robot.iiwa7()
+    >>> qd = np.zeros(7); qd[0] = 0.5 * robot.max_acceleration[0]  # 0.5 s at full
+    >>> round(alpha_stopping_time(robot, qd, 0.5), 12)
+    1.0
+    """
+    qd_alpha = np.abs(np.asarray(qd_alpha, dtype=float))
+    if not np.any(qd_alpha > 0.0):
+        return 0.0
+    share = 1.0 - float(braking_share)
+    if share <= 0.0:
+        return float("inf")
+    return float(np.max(qd_alpha / (share * robot.max_acceleration)))
+
+
+def arm_angle_part(robot: Robot, q, q_prev, dt: float, config: int | None = None) -> np.ndarray:
+    r"""The arm-angle part :math:`\dot q_\alpha` of the command step ``q_prev -> q``, rad/s.
+
+    :math:`\dot q_\alpha = (q - q_\tau)/\Delta t` with :math:`q_\tau` the joints of
+    ``q``'s flange pose at ``q_prev``'s arm angle (the same configuration): the
+    step's motion splits into the task's (``q_prev`` to :math:`q_\tau`, the pose
+    changing at a fixed arm angle) and the elbow's (:math:`q_\tau` to ``q``, the arm
+    angle changing at a fixed pose). Zero where the arm angle did not change or the
+    pose is not reachable at the previous arm angle (all of it counted as task motion).
+
+    Parameters
+    ----------
+    robot : Robot
+    q, q_prev : array, shape (7,)
+        Joints of this and the previous command, rad.
+    dt : float
+        The step's duration, s (> 0).
+    config : int, optional
+        Global configuration (default: ``q``'s).
+
+    Returns
+    -------
+    qd_alpha : array, shape (7,)
+
+    Examples
+    --------
+    The elbow turned about the shoulder-wrist axis by 0.01 rad, the flange still:
+
+    >>> from elbowroom import Robot
+    >>> robot = Robot.iiwa7()
+    >>> q0 = np.array([0.1, 0.5, 0.2, -1.2, 0.3, 0.6, 0.0])
+    >>> pose = robot.fk(q0)
+    >>> q1 = np.array(robot.ik_q(pose, robot.arm_angle(q0) + 0.01, robot.config(q0))[0])
+    >>> bool(np.allclose(arm_angle_part(robot, q1, q0, 0.05), (q1 - q0) / 0.05))
+    True
+    """
+    q = as_float_array(q, "q", (7,))
+    q_prev = as_float_array(q_prev, "q_prev", (7,))
+    if q.shape != (7,) or q_prev.shape != (7,):
+        raise InputError(f"q, q_prev: expected shape (7,), got {q.shape} and {q_prev.shape}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise InputError(f"dt: must be > 0 s, got {dt!r}")
+    a, a_prev = float(robot.arm_angle(q)), float(robot.arm_angle(q_prev))
+    if a == a_prev:
+        return np.zeros(7)
+    cfg = robot.config(q) if config is None else int(config)
+    q_task, status = robot.ik_q(robot.fk(q), a_prev, cfg)
+    if status == _k.IKStatus.UNREACHABLE:
+        return np.zeros(7)
+    q_task = np.asarray(q_task, dtype=float)
+    q_task = q_task - 2.0 * np.pi * np.round((q_task - q) / (2.0 * np.pi))  # unwrap towards q
+    return (q - q_task) / dt

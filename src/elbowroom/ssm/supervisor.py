@@ -84,7 +84,7 @@ from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from .parameters import SSMParameters
 from .scaling import TaskPath, admissible, limited_track, stopping_room
-from .separation import separation
+from .separation import FD_STEP, alpha_stopping_time, separation
 
 __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 
@@ -92,6 +92,13 @@ __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 RUNNING, BRAKING, HALTED = 0, 1, 2
 #: Bisection steps of the rate: 2^-12 of the rate's reachable interval (< 1e-3 rate).
 BISECTIONS = 12
+#: Most poses at which the elbow's planned stop is checked (one per cycle of the stop,
+#: evenly spread where the stop takes longer): 12 cycles are 0.6 s at 20 Hz, longer
+#: than the stop of the fastest arm-angle rate within the iiwa's speed limits here.
+PLAN_SAMPLES = 12
+#: Bisection steps of a protective stop's braking rate (:meth:`Supervisor._brake_rate`):
+#: 1/64 of the interval between the planned and the full deceleration.
+BRAKE_BISECTIONS = 6
 #: A rate below this (a task at 0.1 % of its speed) is taken as 0 where 0 is feasible:
 #: a path running into a limit stops instead of creeping towards it.
 RATE_FLOOR = 1e-3
@@ -113,6 +120,11 @@ ALPHA_RATE_SPAN = 1.0
 #: grid (linspace(-1, 1, 41) steps by 0.05), so the command step can find them; small,
 #: because one cycle's arm-angle rate change is bounded by the joint accelerations.
 ESCAPE_RATES = (-0.1, 0.1, -0.25, 0.25)
+#: Bound of how much the safety-volume margin of a point can fall per metre the key
+#: points move: the volume's axes move with the key points (1) and its radius profile
+#: stretches with the link lengths (the cone's slope, below 1 for the paper's volumes);
+#: a cheap filter of when the margin rule must be evaluated, not a safety bound.
+MARGIN_LIPSCHITZ = 2.0
 
 
 @dataclass(frozen=True)
@@ -228,7 +240,11 @@ class Supervisor:
         self._rate = self.initial_rate
         self._q: np.ndarray | None = None
         self._qd = np.zeros(7)
+        self._qd_alpha = np.zeros(7)  # the arm-angle part of _qd (separation's split)
+        self._m_before = np.empty(0)  # safety-volume margins at _q, current elements
         self._alpha = (0.0, 0.0)  # arm angles of the last two commands
+        self._extra = np.empty(0)  # per-element growth of the current elements, m
+        self._kp_before = np.zeros((4, 3))  # key points of _q
         self._stop = RUNNING
         self._clear_since: float | None = None
         self._inputs.reset()
@@ -312,7 +328,9 @@ class Supervisor:
                 return False, "joint_limit", None, int(np.argmin(room)), None
             return False, "path", None, -1, None
         qd = (q - self._q) / dt
-        sep = self._sep(q, qd, rate, d_rate, extra)
+        qd_alpha = self._alpha_part(q, alpha, s_next)
+        sep = self._sep(q, qd, rate, d_rate, extra, qd_alpha)
+        qa = None
         if rate > 0.0:
             ahead = min(s_next + rate * rate * dt / (2.0 * d_rate), self.path.duration)
             qa = self._ik(ahead, alpha)
@@ -321,16 +339,144 @@ class Supervisor:
             out = (qa < self.robot.lower) | (qa > self.robot.upper)
             if out.any():
                 return False, "joint_limit", sep, int(np.argmax(out)), q
-        if not self._sep_ok(sep):
+        if not self._sep_ok(sep) or not self._margin_ok(q):
             return False, "separation", sep, -1, q
-        if rate > 0.0 and self._humans.shape[0] and np.any(sep.separation < sep.protective):
-            # Inside pairs may move on only where the braking stop's end pose (at the
-            # same arm angle) does not bring them closer either.
-            end = self._sep(qa, np.zeros(7), 0.0, d_rate, extra)
+        if rate > 0.0 and self._humans.shape[0]:
             inside = sep.separation < sep.protective - VETO_TOL
-            if np.any(inside & (end.separation < self._before.separation - VETO_TOL)):
-                return False, "separation", sep, -1, q
+            m_neg = bool(np.any(self._m_before < 0.0))
+            if np.any(inside) or m_neg:
+                # Inside pairs may move on only where the braking stop's end pose (at the
+                # same arm angle) does not bring them closer either; nor a negative
+                # safety-volume margin lower.
+                end = self._sep(qa, np.zeros(7), 0.0, d_rate, extra)
+                if np.any(inside & (end.separation < self._before.separation - VETO_TOL)):
+                    return False, "separation", sep, -1, q
+                if m_neg and not self._margin_ok(qa):
+                    return False, "separation", sep, -1, q
+        if not self._elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep):
+            return False, "separation", sep, -1, q
         return True, "", sep, -1, q
+
+    def _alpha_part(self, q, alpha, s_next) -> np.ndarray:
+        """The arm-angle part of the command's joint velocity (separation's split), rad/s:
+        ``q`` against the same pose at the last command's arm angle. Shape (7,)."""
+        if not self._free or alpha == self._alpha[1]:
+            return np.zeros(7)
+        q_task = self._ik(s_next, self._alpha[1])
+        if q_task is None:  # the last arm angle does not reach the pose: all task motion
+            return np.zeros(7)
+        return (q - q_task) / self.dt
+
+    def _margins(self, q) -> np.ndarray:
+        """Safety-volume margins of the current elements at joints ``q``, shape (K,), m."""
+        kp = _k.key_points(self.robot.geometry, q)
+        radius = self._extra if self._extra.size else None
+        res = self.reference.safety.segment_margin(kp[0], kp[1], kp[2], self._humans, radius)
+        return np.asarray(res.margin, dtype=float).reshape(-1)
+
+    def _margin_ok(self, q) -> bool:
+        """No negative safety-volume margin lower at ``q`` than at the last command
+        (the evaluation's "negative margin while moving towards the person")."""
+        if not self._humans.shape[0]:
+            return True
+        moved = float(np.max(np.linalg.norm(
+            _k.key_points(self.robot.geometry, q) - self._kp_before, axis=-1)))
+        if np.min(self._m_before) - MARGIN_LIPSCHITZ * moved >= 0.0:
+            return True  # cannot reach a negative margin this cycle
+        after = self._margins(q)
+        return not bool(np.any((after < 0.0) & (after < self._m_before - VETO_TOL)))
+
+    def _elbow_stop_ok(self, q, alpha, s_next, rate, d_rate, extra, qd_alpha, after) -> bool:
+        """The elbow's planned stop from the command ``q`` (arm angle ``alpha``, arm-angle
+        part ``qd_alpha`` of its velocity) keeps the separation rule: the elbow braking
+        at constant deceleration over :math:`T_\alpha` (separation's elbow stopping
+        time) turns the arm angle on by :math:`w T_\alpha / 2` while the path stops;
+        at every cycle of the stop (at most :data:`PLAN_SAMPLES` poses) a pair that
+        gets closer must stay outside its at-rest protective distance plus the
+        person's approach during the stop, and no negative safety-volume margin may
+        fall. The actual braking (``"vetoed"``: the admissible arm angle nearest the
+        last one) is at least as fast, so it stops on a prefix of this arc.
+
+        The plan holds for the elements as they are; a person who moves turns the
+        direction from the elbow to them (by up to :math:`v_h \Delta t / d` per cycle at
+        axis distance :math:`d`, any direction when they touch the link). So where a
+        pair of the elbow links could be inside its protective distance at the next
+        cycle (``after``: S and S_p at the command; the person and the elbow each
+        moving one cycle on), or a safety-volume margin negative, the elbow must be
+        able to stop within one cycle (:math:`T_\alpha \le \Delta t`): whatever the next
+        frame shows, the next command can hold the arm angle."""
+        if not self._free or not self._humans.shape[0] or not np.any(qd_alpha != 0.0):
+            return True
+        dt = self.dt
+        w = (alpha - self._alpha[1]) / dt
+        t_a = alpha_stopping_time(self.robot, qd_alpha, self.ssm.braking_share)
+        if not math.isfinite(t_a):
+            return False
+        p = self.ssm
+        rest = p.human_speed * (p.reaction_time + t_a) + p.intrusion + p.human_uncertainty
+        rest += p.robot_uncertainty
+        # Cheap bound first: no point of the two elbow links moves further than the
+        # elbow along its arc (the shoulder and the wrist stay), |w| rho T/2.
+        h = FD_STEP
+        elbow = _k.key_points(self.robot.geometry, np.stack([q + h * qd_alpha, q - h * qd_alpha]))
+        v_elbow = float(np.linalg.norm(elbow[0, 1] - elbow[1, 1])) / (2.0 * h)
+        arc = 0.5 * t_a * v_elbow
+        sep_now = after
+        m_now = self._margins(q)
+        m_ok = np.min(m_now) - MARGIN_LIPSCHITZ * arc >= 0.0
+        if np.min(sep_now.separation[1:3]) - arc >= rest and m_ok:
+            return True
+        reach = (p.human_speed + v_elbow) * dt  # one cycle of the person and the elbow
+        near = np.any(after.separation[1:3] - reach < after.protective[1:3]) or np.any(
+            m_now - MARGIN_LIPSCHITZ * reach < 0.0
+        )
+        if near and t_a > dt * (1.0 + 1e-9):
+            return False
+        # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
+        # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.
+        t_p = rate / d_rate * dt if rate > 0.0 else 0.0
+        n = min(max(1, math.ceil(t_a / dt)), PLAN_SAMPLES)
+        prev_sep, prev_m = sep_now, m_now
+        for t in np.linspace(t_a / n, t_a, n):
+            a_t = alpha + w * (t - 0.5 * t * t / t_a)
+            tp = min(t, t_p)
+            s_t = s_next + (rate * (tp - 0.5 * tp * tp / t_p) if t_p > 0.0 else 0.0)
+            q_t = self._ik(min(s_t, self.path.duration), a_t)
+            if q_t is None:
+                return False
+            sep_t = separation(self.robot, q_t, np.zeros(7), self._humans, p, extra)
+            closer = sep_t.separation < prev_sep.separation - VETO_TOL
+            if np.any(closer & (sep_t.separation < rest)):
+                return False
+            m_t = self._margins(q_t)
+            if np.any((m_t < 0.0) & (m_t < prev_m - VETO_TOL)):
+                return False
+            prev_sep, prev_m = sep_t, m_t
+        return True
+
+    def _brake_rate(self, r_lo: float, d_rate: float, alpha: float) -> float:
+        """The rate of a protective stop's cycle: the lowest rate down to
+        ``rate - d_rate / braking_share`` (the joints' whole acceleration limits, not
+        the share the planned rate changes use) whose command at ``alpha`` is within
+        every joint limit, else ``r_lo``; :data:`BRAKE_BISECTIONS` steps."""
+        if r_lo <= 0.0:
+            return 0.0
+        floor = max(0.0, self._rate - d_rate / self.ssm.braking_share)
+
+        def fits(rate):
+            q = self._ik(min(self._s + rate * self.dt, self.path.duration), alpha)
+            return q is not None and admissible(self.robot, q, self._q, self._qd, self.dt)[0]
+
+        if fits(floor):
+            return floor
+        lo, hi = floor, r_lo
+        for _ in range(BRAKE_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if fits(mid):
+                hi = mid
+            else:
+                lo = mid
+        return hi
 
     def _sep_ok(self, after) -> bool:
         """The separation rule of a command (module docstring, step 2): no pair enters
@@ -359,7 +505,10 @@ class Supervisor:
         r_lo, r_hi = max(0.0, self._rate - d_rate), min(1.0, self._rate + d_rate)
         limit_joint = -1
         stop_wanted = stale and self._n > 0
-        self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra)
+        self._extra = extra
+        self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra, self._qd_alpha)
+        self._kp_before = _k.key_points(self.robot.geometry, self._q)
+        self._m_before = self._margins(self._q) if self._humans.shape[0] else np.empty(0)
         ok_lo, why_lo, sep_lo, j_lo, _ = self._candidate(r_lo, alpha, d_rate, extra)
         if self._stop != RUNNING:
             clear = sep_lo is not None and sep_lo.slack >= self.ssm.resume_margin
@@ -375,11 +524,11 @@ class Supervisor:
             else:
                 self._clear_since = None
         if self._stop != RUNNING or stop_wanted:
-            rate = r_lo
+            rate = self._brake_rate(r_lo, d_rate, alpha)
             if self._stop == RUNNING:
                 self._stop = BRAKING
         elif not ok_lo and why_lo == "separation":
-            rate = r_lo
+            rate = self._brake_rate(r_lo, d_rate, alpha)
             self._stop = BRAKING
         elif not ok_lo:
             rate = r_lo  # the path's limits: brake as fast as allowed
@@ -428,12 +577,13 @@ class Supervisor:
         self._d_rate = d_rate
         return self._commit(q, s_next, rate, now, flags, extra, good, limit_joint, ref)
 
-    def _sep(self, q, qd, rate, d_rate, extra):
-        """S and S_p at joints ``q`` moving at ``qd`` with task rate ``rate``: the
-        stopping time is at least the path stop's at ``d_rate`` per cycle,
-        ``ceil(rate / d_rate)`` cycles (bounded by ``rate / d_rate + 1``)."""
+    def _sep(self, q, qd, rate, d_rate, extra, qd_alpha=None):
+        """S and S_p at joints ``q`` moving at ``qd`` (arm-angle part ``qd_alpha``) with
+        task rate ``rate``: the task's stopping time is at least the path stop's at
+        ``d_rate`` per cycle, ``ceil(rate / d_rate)`` cycles (bounded by
+        ``rate / d_rate + 1``)."""
         t_stop = (rate / d_rate + 1.0) * self.dt if rate > 0.0 else 0.0
-        return separation(self.robot, q, qd, self._humans, self.ssm, extra, t_stop)
+        return separation(self.robot, q, qd, self._humans, self.ssm, extra, t_stop, qd_alpha)
 
     def _choose(self, q_ref, ref_ok, s_next, rate, d_rate, extra) -> tuple[np.ndarray, str]:
         """The final command and how it was found ("" for the reference's own).
@@ -457,20 +607,27 @@ class Supervisor:
         dt = self.dt
         before = self._before  # the last command against the current elements
 
-        def safe(q, entering_ok):
+        def safe(q, entering_ok, alpha):
             if not self._humans.shape[0]:
                 return True
+            qd_alpha = self._alpha_part(q, alpha, s_next)
+            after = self._sep(q, (q - self._q) / dt, rate, d_rate, extra, qd_alpha)
             if not entering_ok:
-                return self._sep_ok(self._sep(q, (q - self._q) / dt, rate, d_rate, extra))
-            after = self._sep(q, (q - self._q) / dt, rate, d_rate, extra)
-            inside = after.separation < after.protective - VETO_TOL
-            closer = after.separation < before.separation - VETO_TOL
-            return not bool(np.any(inside & closer))
+                if not self._sep_ok(after):
+                    return False
+            else:
+                inside = after.separation < after.protective - VETO_TOL
+                closer = after.separation < before.separation - VETO_TOL
+                if np.any(inside & closer):
+                    return False
+            return self._margin_ok(q) and self._elbow_stop_ok(
+                q, alpha, s_next, rate, d_rate, extra, qd_alpha, after
+            )
 
         if (
             ref_ok
             and admissible(self.robot, q_ref, self._q, self._qd, dt)[0]
-            and safe(q_ref, False)
+            and safe(q_ref, False, float(self.robot.arm_angle(q_ref)))
         ):
             return q_ref, ""
         a1, a0 = self._alpha[1], self._alpha[0]
@@ -495,7 +652,7 @@ class Supervisor:
         if ref_ok:
             for i in sorted(order, key=lambda i: abs(grid[i] - goal)):
                 q = admissible_q(i)
-                if q is not None and safe(q, False):
+                if q is not None and safe(q, False, grid[i]):
                     return q, "limited"
         nearest = None
         for i in sorted(order, key=lambda i: abs(grid[i] - a1)):
@@ -504,7 +661,7 @@ class Supervisor:
                 continue
             if nearest is None:
                 nearest = q
-            if safe(q, True):
+            if safe(q, True, grid[i]):
                 return q, "vetoed"
         if nearest is not None:
             return nearest, "vetoed"
@@ -541,14 +698,18 @@ class Supervisor:
 
     def _commit(self, q, s_next, rate, now, flags, extra, good, limit_joint, ref):
         qd = (q - self._q) / self.dt
-        sep = self._sep(q, qd, rate, self._d_rate, extra)
+        alpha = float(self.robot.arm_angle(q))
+        # Braking off the path: no pose to split at, all of it counts as task motion.
+        qd_alpha = np.zeros(7) if "off_path" in flags else self._alpha_part(q, alpha, s_next)
+        sep = self._sep(q, qd, rate, self._d_rate, extra, qd_alpha)
         if self._stop == RUNNING and not self._sep_ok(sep):
             self._stop = BRAKING  # brake from the next cycle on
             flags.append("protective_stop")
         if self._stop == BRAKING and rate <= 0.0:
             self._stop = HALTED
-        self._alpha = (self._alpha[1], float(self.robot.arm_angle(q)))
+        self._alpha = (self._alpha[1], alpha)
         self._q, self._qd, self._s, self._rate = q, qd, s_next, rate
+        self._qd_alpha = qd_alpha
 
         self._clock, self._n = now, self._n + 1
         self._inputs.done(now)
