@@ -631,8 +631,9 @@ class Supervisor:
         ):
             return q_ref, ""
         a1, a0 = self._alpha[1], self._alpha[0]
-        rate = (a1 - a0) / dt
-        grid = a1 + dt * (rate + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
+        # (Not ``rate``: safe() reads the task rate of this cycle from the closure.)
+        w_alpha = (a1 - a0) / dt
+        grid = a1 + dt * (w_alpha + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
         goal = float(self.robot.arm_angle(q_ref)) if ref_ok else a1
         # Also the arm angle held (the elbow at rest) and the reference's, if in range.
         grid = np.append(grid, [a1, min(max(goal, grid[0]), grid[-1])])
