@@ -41,7 +41,7 @@ the arm angle at the preferred one: the rigid-elbow baseline). One cycle:
    separation (or the obstacle data is stale, or the final command has :math:`S < S_p`),
    the supervisor brakes at :math:`\Delta r` per cycle down to rate 0 (``stop`` =
    :data:`BRAKING`, then :data:`HALTED`) and stays there until :math:`S \ge S_p +`
-   ``resume_margin``, or the separation rule at the rate a resume takes, has held for
+   ``resume_margin``, or the separation rule at the rate a resume takes (at most :data:`RESUME_RATE`), has held for
    ``resume_delay`` (hysteresis), then resumes
    (``"resumed"``), the rate rising at :math:`\Delta r` per cycle. The arm angle stays
    free throughout: the avoider keeps escaping with the flange stopped.
@@ -99,6 +99,11 @@ PLAN_SAMPLES = 12
 #: Bisection steps of a protective stop's braking rate (:meth:`Supervisor._brake_rate`):
 #: 1/64 of the interval between the planned and the full deceleration.
 BRAKE_BISECTIONS = 6
+#: The rate whose separation rule a stopped robot tests for resuming (with
+#: ``resume_delay``): the lowest task speed worth resuming for, 10 % (the rate then
+#: rises by the largest feasible step per cycle, which a one-cycle jump to full speed
+#: would not show).
+RESUME_RATE = 0.1
 #: A rate below this (a task at 0.1 % of its speed) is taken as 0 where 0 is feasible:
 #: a path running into a limit stops instead of creeping towards it.
 RATE_FLOOR = 1e-3
@@ -296,15 +301,19 @@ class Supervisor:
 
         A free elbow (method other than ``"none"``) also tries the arm angles of
         :data:`ESCAPE_RATES` (arm-angle rates relative to the last one, a subset of the
-        fallback grid of :meth:`_choose`) where the extrapolated one fails the
-        separation rule: the rate is feasible when some reachable elbow motion keeps it.
+        fallback grid of :meth:`_choose`) and the last arm angle held where the
+        extrapolated one fails the separation rule: the rate is feasible when some
+        elbow motion keeps it.
         """
         first = self._candidate_at(rate, alpha, d_rate, extra)
         if first[0] or first[1] != "separation" or not self._free:
             return first
         a1, a0 = self._alpha[1], self._alpha[0]
-        for k in ESCAPE_RATES:
-            a = a1 + self.dt * ((a1 - a0) / self.dt + k * ALPHA_RATE_SPAN)
+        escapes = [a1 + self.dt * ((a1 - a0) / self.dt + k * ALPHA_RATE_SPAN) for k in ESCAPE_RATES]
+        # And the arm angle held: the task's motion alone (the elbow's own is the final
+        # command's business, _choose), so that an elbow that must brake does not
+        # stop the task.
+        for a in [*escapes, a1]:
             res = self._candidate_at(rate, a, d_rate, extra)
             if res[0]:
                 return res
@@ -514,7 +523,7 @@ class Supervisor:
             clear = sep_lo is not None and sep_lo.slack >= self.ssm.resume_margin
             if not clear and ok_lo:
                 # Or: moving on at the rate a resume takes keeps the separation rule.
-                clear = self._candidate(min(1.0, r_lo + d_rate), alpha, d_rate, extra)[0]
+                clear = self._candidate(min(r_lo + d_rate, RESUME_RATE), alpha, d_rate, extra)[0]
             if clear and not stale:
                 if self._clear_since is None:
                     self._clear_since = now
