@@ -8,7 +8,13 @@ from hypothesis import strategies as st
 
 from elbowroom import InputError, Robot
 from elbowroom.ssm import SSMParameters, separation
-from elbowroom.ssm.separation import COINCIDENT, lever_arms, link_segments
+from elbowroom.ssm.separation import (
+    COINCIDENT,
+    alpha_stopping_time,
+    arm_angle_part,
+    lever_arms,
+    link_segments,
+)
 
 EXACT = 1e-9  # closed-form arithmetic
 FD = 1e-7  # the finite-difference velocities (error ~1e-12) and rounding
@@ -149,3 +155,100 @@ def test_lever_arms_bound_point_speeds(seed, joint):
             p = ends[i] + u * (ends[i + 1] - ends[i])
             ph = ends_h[i] + u * (ends_h[i + 1] - ends_h[i])
             assert np.linalg.norm(ph - p) / h <= r[i, joint] + 1e-5
+
+
+# ---------------------------------------------------------------- the arm angle's part
+Q_BENT = np.array([0.1, 0.5, 0.2, -1.2, 0.3, 0.6, 0.0])
+SPLIT_DT = 1e-5  # s: a step short enough that its displacement is the velocity's (FD)
+#: Relative error of a velocity taken from one such step: the elbow's arc turns by
+#: w SPLIT_DT = 5e-6 rad over it (chord against tangent at the start).
+STEP_REL = 1e-5
+
+
+def _elbow_motion(w, dt=SPLIT_DT):
+    """Pure arm-angle motion at rate w (rad/s) over dt from Q_BENT: the joint velocity
+    and the elbow's velocity from forward kinematics of the two commands (not the
+    module)."""
+    pose = ROBOT.fk(Q_BENT)
+    a0, cfg = ROBOT.arm_angle(Q_BENT), ROBOT.config(Q_BENT)
+    q1 = np.array(ROBOT.ik_q(pose, a0 + w * dt, cfg)[0])
+    kp0, kp1 = ROBOT.key_points(Q_BENT), ROBOT.key_points(q1)
+    np.testing.assert_allclose(kp1[[0, 2, 3]], kp0[[0, 2, 3]], atol=EXACT)  # only the elbow
+    return (q1 - Q_BENT) / dt, (kp1[1] - kp0[1]) / dt, kp0
+
+
+def test_arm_angle_part_splits_s_s_hand_computed():
+    w = 0.5
+    qd_alpha, v_elbow, kp = _elbow_motion(w)
+    shoulder, elbow, wrist = kp[0], kp[1], kp[2]
+    # The elbow turns about the shoulder-wrist axis: speed |w| rho.
+    axis = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
+    rho = np.linalg.norm(np.cross(elbow - shoulder, axis))
+    speed = np.linalg.norm(v_elbow)
+    assert speed == pytest.approx(abs(w) * rho, rel=STEP_REL)
+    # A point 0.5 m ahead of the elbow along its motion (perpendicular to both elbow
+    # links: their closest point is the elbow) and one behind it.
+    ahead = elbow + 0.5 * v_elbow / speed
+    behind = elbow - 0.5 * v_elbow / speed
+    eta = P.braking_share
+    t_a = np.max(np.abs(qd_alpha) / ((1.0 - eta) * ROBOT.max_acceleration))
+    res = separation(ROBOT, Q_BENT, qd_alpha, [ahead, behind], P, qd_alpha=qd_alpha)
+    assert res.alpha_stopping_time == pytest.approx(t_a, rel=EXACT)
+    t_r, v_h = P.reaction_time, P.human_speed
+    for link in (1, 2):
+        # Towards the point ahead: S_h over T_r + T_alpha, S_r, half the stop's travel.
+        assert res.speed_towards[link, 0] == pytest.approx(speed, rel=STEP_REL)
+        expected = v_h * (t_r + t_a) + speed * t_r + 0.5 * t_a * speed + CONST
+        assert res.protective[link, 0] == pytest.approx(expected, rel=STEP_REL)
+        # Away from the point behind: the escape costs nothing.
+        assert res.speed_towards[link, 1] == pytest.approx(-speed, rel=STEP_REL)
+        assert res.protective[link, 1] == pytest.approx(v_h * t_r + CONST, abs=STEP_REL)
+    # The base-shoulder and wrist-flange links do not move with the arm angle.
+    np.testing.assert_allclose(res.protective[[0, 3]], v_h * t_r + CONST, atol=STEP_REL)
+    np.testing.assert_allclose(res.s_s[[0, 3]], 0.0, atol=STEP_REL)
+    # Without the split the same velocity counts as task motion: every joint's speed
+    # on the lever arms, for the wrist-flange link too, and the escape pays.
+    whole = separation(ROBOT, Q_BENT, qd_alpha, [ahead, behind], P)
+    assert np.all(whole.s_s[3] > 0.01)
+    assert np.all(whole.protective[1:3, 1] > res.protective[1:3, 1] + 0.1)
+
+
+def test_arm_angle_part_with_task_motion_and_full_braking_share():
+    # One control cycle's step: the points the arm angle does not move stay to the
+    # IK's rounding over 50 ms (below separation.STILL).
+    qd_alpha, _, kp = _elbow_motion(0.5, 0.05)
+    qd_task = np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # joint 1 alone
+    point = kp[3] + np.array([0.6, 0.0, 0.0])
+    res = separation(ROBOT, Q_BENT, qd_task + qd_alpha, [point], P, qd_alpha=qd_alpha)
+    # The task's stopping time: joint 1 braking at eta of its acceleration limit.
+    t_task = 0.2 / (P.braking_share * ROBOT.max_acceleration[0])
+    np.testing.assert_allclose(res.stopping_time[1:], t_task, rtol=EXACT)
+    assert res.stopping_time[0] == 0.0
+    # eta = 1 leaves the elbow no deceleration: a moving elbow cannot stop in the plan.
+    full = SSMParameters(braking_share=1.0)
+    res = separation(ROBOT, Q_BENT, qd_alpha, [point], full, qd_alpha=qd_alpha)
+    assert res.alpha_stopping_time == np.inf
+    assert np.all(np.isfinite(res.protective[[0, 3]]))
+    assert alpha_stopping_time(ROBOT, np.zeros(7), 1.0) == 0.0
+
+
+def test_arm_angle_part_hand_computed_and_errors():
+    qd_alpha, _, _ = _elbow_motion(0.5)
+    q1 = Q_BENT + qd_alpha * SPLIT_DT
+    np.testing.assert_allclose(
+        arm_angle_part(ROBOT, q1, Q_BENT, SPLIT_DT), qd_alpha, rtol=1e-6, atol=1e-6
+    )
+    # Task motion only (the arm angle unchanged: the same arm angle at another pose).
+    pose = ROBOT.fk(Q_BENT)
+    pose[0, 3] += 0.01
+    q2 = np.array(ROBOT.ik_q(pose, ROBOT.arm_angle(Q_BENT), ROBOT.config(Q_BENT))[0])
+    part = arm_angle_part(ROBOT, q2, Q_BENT, 0.05)
+    np.testing.assert_allclose(part, 0.0, atol=1e-9)
+    with pytest.raises(InputError, match="dt: must be > 0"):
+        arm_angle_part(ROBOT, q1, Q_BENT, 0.0)
+    with pytest.raises(InputError, match=r"q: expected shape \(\.\.\., 7\)"):
+        arm_angle_part(ROBOT, q1[:6], Q_BENT, 0.05)
+    with pytest.raises(InputError, match="q, q_prev: expected shape"):
+        arm_angle_part(ROBOT, np.stack([q1, q1]), Q_BENT, 0.05)
+    with pytest.raises(InputError, match="qd_alpha: expected shape"):
+        separation(ROBOT, Q_BENT, qd_alpha, [[1.0, 0.0, 0.0]], P, qd_alpha=np.zeros(6))

@@ -2,6 +2,8 @@
 limits, the free elbow, garbage frames. Separations are checked by dense sampling of the
 capsules here, not with elbowroom.ssm.separation."""
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -112,10 +114,14 @@ def test_hand_approaching_flange_slows_stops_and_resumes(method, share, start):
     _assert_within_limits(qs)
     # Per pair: S by dense sampling against S_p of the command without the
     # supervisor's braking plan (a lower bound of its own S_p).
+    # The arm angle's part of each step's velocity split off (the elbow's escape is
+    # stopped by its own braking, not by the task's).
+    parts = [np.zeros(7)] + [arm_angle_part(ROBOT, b.q, a.q, DT) for a, b in pairwise(res)]
     inside = np.array([
         np.any(_dense_separation(r.q, np.repeat(h[None, None], 2, 1))
-               < separation(ROBOT, r.q, r.qd, h[None], params).protective - SAMPLING)
-        for r, h in zip(res, hands, strict=True)
+               < separation(ROBOT, r.q, r.qd, h[None], params, qd_alpha=part).protective
+               - SAMPLING)
+        for r, h, part in zip(res, hands, parts, strict=True)
     ])  # fmt: skip
     assert inside.any()  # the hand does come within S_p
     first = int(np.argmax(inside))
@@ -308,3 +314,23 @@ def _line(q0, offset):
     poses = np.repeat(p0[None], len(times), 0)
     poses[:, :3, 3] += (times / times[-1])[:, None] * offset
     return times, poses
+
+
+@pytest.mark.parametrize(("index", "method"), [(47, "exact"), (1, "paper")])
+def test_escaping_elbow_brakes_before_it_gets_closer_inside(index, method):
+    # evaluate --ssm's scenes 47 and 1 (seed 0): a person at the elbow, the elbow
+    # escaping and a second element on the far side. Before the elbow's stop was
+    # planned into the separation rule, the escape turned towards an element while
+    # inside its protective distance and the braking elbow kept moving closer: 30 and
+    # 4 samples. Now the elbow brakes or turns before (and near a person it is slow
+    # enough to stop within one cycle, whatever the next frame shows).
+    from elbowroom.experiments.evaluate_ssm import ssm_metrics
+    from elbowroom.experiments.randomized import DEFAULT_DT, scenario_seed
+
+    sc = random_scenario(scenario_seed(0).spawn(index + 1)[index], 300, DEFAULT_DT)
+    run = run_supervised(sc, method, P)
+    metrics = ssm_metrics(sc, run, P)
+    assert metrics["towards_inside"] == 0
+    assert metrics["negative_towards"] == 0
+    assert run.flag_count("vetoed") + run.flag_count("limited") > 0  # the elbow was busy
+    _assert_within_limits(run.q)

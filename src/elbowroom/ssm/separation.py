@@ -32,9 +32,10 @@ negative: the capsules overlap). The protective separation distance of the pair
   :math:`\dot q = \dot q_\tau + \dot q_\alpha` (``qd_alpha``: the self-motion of the
   elbow at a fixed flange pose; default 0: all of :math:`\dot q` is task motion). The
   task part is stopped by the protective stop along the path, the arm-angle part by the
-  elbow's own braking; the shoulder and the wrist centre stay where they are under the
-  arm angle's motion, so :math:`\dot q_\alpha` moves only the shoulder-elbow and
-  elbow-wrist links (the point velocities are computed from it, not assumed).
+  elbow's own braking; the shoulder, the wrist centre and the flange stay where they
+  are under the arm angle's motion, so :math:`\dot q_\alpha` moves only the elbow, and
+  with it the shoulder-elbow and elbow-wrist links (the elbow's velocity is computed
+  from it; the other end points' are zero).
 - :math:`T_{s,i} = \max_{j \in J_i} |\dot q_{\tau,j}| / (\eta\, \ddot q_{max,j})`: the task
   stopping time of link :math:`i`, over the joints :math:`J_i` that move it
   (:math:`R_{ij} > 0`). Each joint braking at its share :math:`\eta` (``braking_share``)
@@ -88,10 +89,10 @@ from .parameters import N_LINKS, SSMParameters
 
 __all__ = [
     "COINCIDENT",
-    "alpha_stopping_time",
-    "arm_angle_part",
     "LINK_NAMES",
     "SeparationResult",
+    "alpha_stopping_time",
+    "arm_angle_part",
     "lever_arms",
     "link_point_velocities",
     "link_segments",
@@ -105,6 +106,11 @@ COINCIDENT = 1e-9
 #: Step of the directional derivative of the key points along the joint velocity,
 #: s: central differences have an error of order (FD_STEP |qd|)^2 ~ 1e-12 rad^2.
 FD_STEP = 1e-6
+#: Speed (m/s) below which a point counts as not moving towards the person under the
+#: arm angle's motion: the rounding of those central differences (1e-16 m over
+#: FD_STEP, ~1e-10 m/s) on the points the arm angle does not move (shoulder, wrist,
+#: flange), far below any motion (1e-8 m/s is 0.4 um per 50 ms cycle).
+STILL = 1e-8
 
 
 def link_segments(robot: Robot, q) -> np.ndarray:
@@ -299,7 +305,14 @@ def separation(
     moving_alpha = bool(np.any(qd_alpha != 0.0))
     links = link_segments(robot, q)  # (4, 2, 3)
     vel_task = link_point_velocities(robot, q, qd_task)  # (4, 2, 3)
-    vel_alpha = link_point_velocities(robot, q, qd_alpha) if moving_alpha else None
+    vel_alpha = None
+    if moving_alpha:
+        # Self-motion moves the elbow only: the shoulder, wrist and flange are held at
+        # zero (exact; a secant over a cycle, as a command step gives, would show them
+        # moving by the self-motion manifold's curvature, ~1 mm/s at 0.5 rad/s).
+        vel_alpha = np.zeros_like(vel_task)
+        elbow = link_point_velocities(robot, q, qd_alpha)[1, 1]
+        vel_alpha[1, 1] = vel_alpha[2, 0] = elbow
     pair = _segment_segment(
         links[:, None, 0], links[:, None, 1], h[None, :, 0], h[None, :, 1]
     )  # (4, K)
@@ -339,7 +352,7 @@ def separation(
     t_alpha = 0.0
     if moving_alpha:
         t_alpha = alpha_stopping_time(robot, qd_alpha, eta)
-        approach = towards_alpha > 0.0
+        approach = towards_alpha > STILL
         with np.errstate(invalid="ignore"):  # inf * 0 where the elbow does not approach
             s_s = s_s + np.where(approach, 0.5 * t_alpha * towards_alpha, 0.0)
         t_pair = np.where(approach, np.maximum(t_pair, t_alpha), t_pair)

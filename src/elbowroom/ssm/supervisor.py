@@ -41,8 +41,8 @@ the arm angle at the preferred one: the rigid-elbow baseline). One cycle:
    separation (or the obstacle data is stale, or the final command has :math:`S < S_p`),
    the supervisor brakes at :math:`\Delta r` per cycle down to rate 0 (``stop`` =
    :data:`BRAKING`, then :data:`HALTED`) and stays there until :math:`S \ge S_p +`
-   ``resume_margin``, or the separation rule at the rate a resume takes (at most :data:`RESUME_RATE`), has held for
-   ``resume_delay`` (hysteresis), then resumes
+   ``resume_margin``, or the separation rule at the rate a resume takes (at most
+   :data:`RESUME_RATE`), has held for ``resume_delay`` (hysteresis), then resumes
    (``"resumed"``), the rate rising at :math:`\Delta r` per cycle. The arm angle stays
    free throughout: the avoider keeps escaping with the flange stopped.
 4. **Command.** The avoider is stepped once with :math:`T(s + r \Delta t)`. Its command is
@@ -125,10 +125,13 @@ ALPHA_RATE_SPAN = 1.0
 #: grid (linspace(-1, 1, 41) steps by 0.05), so the command step can find them; small,
 #: because one cycle's arm-angle rate change is bounded by the joint accelerations.
 ESCAPE_RATES = (-0.1, 0.1, -0.25, 0.25)
-#: Bound of how much the safety-volume margin of a point can fall per metre the key
-#: points move: the volume's axes move with the key points (1) and its radius profile
-#: stretches with the link lengths (the cone's slope, below 1 for the paper's volumes);
-#: a cheap filter of when the margin rule must be evaluated, not a safety bound.
+#: How much the safety-volume margin is taken to fall per metre the key points move,
+#: for deciding when an elbow counts as near (must be stoppable within a cycle): the
+#: volume's axes move with the key points (1) and its radius profile stretches with the
+#: link lengths. Not a bound: the paper's volume is discontinuous in the joints
+#: (measured: random scene 8, lean parameters, sample 210: 0.212 m -> -0.009 m for a
+#: 5 mrad step, dense sampling of the segment agrees), so the margin rule itself is
+#: evaluated exactly at every command (_margin_ok) and at every pose of a stop plan.
 MARGIN_LIPSCHITZ = 2.0
 
 
@@ -249,7 +252,6 @@ class Supervisor:
         self._m_before = np.empty(0)  # safety-volume margins at _q, current elements
         self._alpha = (0.0, 0.0)  # arm angles of the last two commands
         self._extra = np.empty(0)  # per-element growth of the current elements, m
-        self._kp_before = np.zeros((4, 3))  # key points of _q
         self._stop = RUNNING
         self._clear_since: float | None = None
         self._inputs.reset()
@@ -388,15 +390,11 @@ class Supervisor:
         (the evaluation's "negative margin while moving towards the person")."""
         if not self._humans.shape[0]:
             return True
-        moved = float(np.max(np.linalg.norm(
-            _k.key_points(self.robot.geometry, q) - self._kp_before, axis=-1)))
-        if np.min(self._m_before) - MARGIN_LIPSCHITZ * moved >= 0.0:
-            return True  # cannot reach a negative margin this cycle
         after = self._margins(q)
         return not bool(np.any((after < 0.0) & (after < self._m_before - VETO_TOL)))
 
     def _elbow_stop_ok(self, q, alpha, s_next, rate, d_rate, extra, qd_alpha, after) -> bool:
-        """The elbow's planned stop from the command ``q`` (arm angle ``alpha``, arm-angle
+        r"""The elbow's planned stop from the command ``q`` (arm angle ``alpha``, arm-angle
         part ``qd_alpha`` of its velocity) keeps the separation rule: the elbow braking
         at constant deceleration over :math:`T_\alpha` (separation's elbow stopping
         time) turns the arm angle on by :math:`w T_\alpha / 2` while the path stops;
@@ -412,8 +410,9 @@ class Supervisor:
         pair of the elbow links could be inside its protective distance at the next
         cycle (``after``: S and S_p at the command; the person and the elbow each
         moving one cycle on), or a safety-volume margin negative, the elbow must be
-        able to stop within one cycle (:math:`T_\alpha \le \Delta t`): whatever the next
-        frame shows, the next command can hold the arm angle."""
+        able to stop within one cycle (:math:`T_\alpha \le \Delta t`; with the task at
+        rest, on the joints' whole acceleration limits): whatever the next frame shows,
+        the next command can hold the arm angle."""
         if not self._free or not self._humans.shape[0] or not np.any(qd_alpha != 0.0):
             return True
         dt = self.dt
@@ -432,18 +431,30 @@ class Supervisor:
         arc = 0.5 * t_a * v_elbow
         sep_now = after
         m_now = self._margins(q)
-        m_ok = np.min(m_now) - MARGIN_LIPSCHITZ * arc >= 0.0
-        if np.min(sep_now.separation[1:3]) - arc >= rest and m_ok:
-            return True
+        t_p = rate / d_rate * dt if rate > 0.0 else 0.0
+        if np.min(sep_now.separation[1:3]) - arc >= rest:
+            # No pair within the arc's reach; the margin (discontinuous in the joints)
+            # at the stop's end pose still may not be negative and lower.
+            s_end = min(s_next + 0.5 * rate * t_p, self.path.duration)
+            q_end = self._ik(s_end, alpha + 0.5 * w * t_a)
+            if q_end is None:
+                return False
+            m_end = self._margins(q_end)
+            return not bool(np.any((m_end < 0.0) & (m_end < m_now - VETO_TOL)))
         reach = (p.human_speed + v_elbow) * dt  # one cycle of the person and the elbow
         near = np.any(after.separation[1:3] - reach < after.protective[1:3]) or np.any(
             m_now - MARGIN_LIPSCHITZ * reach < 0.0
         )
-        if near and t_a > dt * (1.0 + 1e-9):
-            return False
+        if near:
+            # With the task at rest (this cycle and the last) the elbow's one-cycle
+            # stop may use the joints' whole acceleration limits, else what the
+            # task's stop leaves (separation's T_alpha).
+            resting = rate == 0.0 and self._rate == 0.0
+            t_hold = float(np.max(np.abs(qd_alpha) / self.robot.max_acceleration))
+            if (t_hold if resting else t_a) > dt * (1.0 + 1e-9):
+                return False
         # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
         # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.
-        t_p = rate / d_rate * dt if rate > 0.0 else 0.0
         n = min(max(1, math.ceil(t_a / dt)), PLAN_SAMPLES)
         prev_sep, prev_m = sep_now, m_now
         for t in np.linspace(t_a / n, t_a, n):
@@ -516,7 +527,6 @@ class Supervisor:
         stop_wanted = stale and self._n > 0
         self._extra = extra
         self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra, self._qd_alpha)
-        self._kp_before = _k.key_points(self.robot.geometry, self._q)
         self._m_before = self._margins(self._q) if self._humans.shape[0] else np.empty(0)
         ok_lo, why_lo, sep_lo, j_lo, _ = self._candidate(r_lo, alpha, d_rate, extra)
         if self._stop != RUNNING:
