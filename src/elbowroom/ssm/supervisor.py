@@ -252,6 +252,8 @@ class Supervisor:
         self._m_before = np.empty(0)  # safety-volume margins at _q, current elements
         self._alpha = (0.0, 0.0)  # arm angles of the last two commands
         self._extra = np.empty(0)  # per-element growth of the current elements, m
+        self._ik_cache: dict = {}  # (s, alpha) -> joints, this cycle (_ik)
+        self._pose_cache: dict = {}  # s -> path pose, this cycle
         self._stop = RUNNING
         self._clear_since: float | None = None
         self._inputs.reset()
@@ -279,10 +281,19 @@ class Supervisor:
 
     # ------------------------------------------------------------------ helpers
     def _ik(self, s: float, alpha: float) -> np.ndarray | None:
-        q, status = self.robot.ik_q(self.path.pose(s), alpha, self.config)
-        if status == _k.IKStatus.UNREACHABLE:
-            return None
-        return _unwrap(np.array(q), self._q)
+        """The joints at task time ``s`` and arm angle ``alpha`` (unwrapped towards the
+        last command), or None; cached within a cycle (the rate search, the split and
+        the fallback grid ask for the same poses)."""
+        key = (s, alpha)
+        if key in self._ik_cache:
+            return self._ik_cache[key]
+        pose = self._pose_cache.get(s)
+        if pose is None:
+            pose = self._pose_cache[s] = self.path.pose(s)
+        q, status = self.robot.ik_q(pose, alpha, self.config)
+        out = None if status == _k.IKStatus.UNREACHABLE else _unwrap(np.array(q), self._q)
+        self._ik_cache[key] = out
+        return out
 
     def _rate_step(self, alpha: float) -> float:
         """Largest rate change per cycle within ``braking_share`` of the acceleration limits."""
@@ -514,6 +525,7 @@ class Supervisor:
     def step(self, obstacles, t: float | None = None) -> SupervisorStep:
         """One cycle: the obstacle frame (as :meth:`Avoider.step` takes it) -> command."""
         flags: list[str] = []
+        self._ik_cache, self._pose_cache = {}, {}
         now, extra, stale = self._read(obstacles, t, flags)
         if stale and "stale" not in flags and self._n > 0:
             flags.append("stale")
