@@ -14,8 +14,9 @@ S_p from :func:`elbowroom.ssm.separation.separation` with the element's capsule 
 
 - ``towards_inside``: samples :math:`k \ge 1` with a pair whose separation at the
   command, :math:`S_{ij}(q_k, H_k)`, is below its protective distance at the command's
-  speed :math:`(q_k - q_{k-1})/\Delta t` (ISO/TS 15066 S_p without the supervisor's
-  braking plan: a lower bound of the supervisor's own) *and* below
+  speed :math:`(q_k - q_{k-1})/\Delta t`, its arm-angle part split off by
+  :func:`~elbowroom.ssm.separation.arm_angle_part` (ISO/TS 15066 S_p without the
+  supervisor's braking plan: a lower bound of the supervisor's own) *and* below
   :math:`S_{ij}(q_{k-1}, H_k) -` :data:`CLOSER_TOL`: the robot's motion brought a point
   of link i closer to element j while S < S_p.
 - ``negative_towards``: samples :math:`k \ge 1` whose safety-volume margin of the

@@ -64,10 +64,22 @@ S >= S_p to S < S_p, and no admissible arm angle near it is safe, so the elbow b
 ``"off_path"``), ``"reference_failed"`` (the avoider's step was not ok),
 ``"task_done"``.
 
-Known limits: the stopping distance bound counts the arm angle's own motion (an elbow
-escaping at speed raises S_p for its links, which can keep a stop going while the
-elbow escapes); where no arm angle at the pose avoids a pair that is already inside,
-the braking elbow still moves towards it for the cycles braking takes ("vetoed").
+The arm angle's own motion (:func:`~elbowroom.ssm.separation.separation`'s split: the
+command's joint velocity against the same pose at the last arm angle) is stopped by
+the elbow's braking, not by the task's: an escaping elbow does not raise S_p for the
+pairs it escapes from. Its stop is planned into the separation rule
+(:meth:`Supervisor._elbow_stop_ok`): the arc a stop from the command takes must not
+bring a pair closer inside its at-rest protective distance, nor lower a negative
+safety-volume margin; and near a person (a pair of the elbow links that could be
+inside S_p at the next cycle) the elbow moves no faster than it can stop within one
+cycle, because a person who moves turns the direction from the elbow to them, so
+that whatever the next frame shows, the next command can hold the arm angle. Every
+command is also kept from lowering a negative safety-volume margin (the evaluation's
+"negative margin while moving towards the person"). A protective stop brakes at the
+joints' whole acceleration limits (the planned rate changes use ``braking_share``).
+
+Known limits: the elbow near a person escapes slowly (its one-cycle stop); the
+elbow's plan samples at most :data:`PLAN_SAMPLES` poses of its stop.
 """
 
 from __future__ import annotations
