@@ -316,21 +316,37 @@ def _line(q0, offset):
     return times, poses
 
 
-@pytest.mark.parametrize(("index", "method"), [(47, "exact"), (1, "paper")])
-def test_escaping_elbow_brakes_before_it_gets_closer_inside(index, method):
-    # evaluate --ssm's scenes 47 and 1 (seed 0): a person at the elbow, the elbow
-    # escaping and a second element on the far side. Before the elbow's stop was
-    # planned into the separation rule, the escape turned towards an element while
-    # inside its protective distance and the braking elbow kept moving closer: 30 and
-    # 4 samples. Now the elbow brakes or turns before (and near a person it is slow
-    # enough to stop within one cycle, whatever the next frame shows).
+LEAN = SSMParameters(  # docs/ssm/lean.toml
+    reaction_time=0.05, human_uncertainty=0.0, robot_uncertainty=0.0,
+    link_radii=(0.0, 0.0, 0.0, 0.0), human_radius=0.0,
+)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("index", "method", "params", "elbow"),
+    [(47, "exact", P, True), (1, "paper", P, True), (23, "none", P, False),
+     (8, "paper", LEAN, True)],
+)  # fmt: skip
+def test_evaluate_scenes_never_move_closer_inside(index, method, params, elbow):
+    # evaluate --ssm's scenes (seed 0) where the previous supervisor moved closer to a
+    # person inside S_p or lowered a negative margin. 47 (exact) and 1 (paper): a
+    # person at the elbow, the elbow escaping; the escape turned towards an element
+    # while inside its protective distance and the braking elbow kept moving closer
+    # (30 and 4 samples); now the elbow's stop is planned (and near a person it can
+    # stop within one cycle, whatever the next frame shows). 23 (none): the person
+    # inside S_p at the start, the robot braking from its nominal speed at the planned
+    # share for two cycles (1 sample); now a protective stop brakes at the whole
+    # acceleration limits and is at rest after one. 8 (paper, lean): the paper's
+    # safety volume jumps (0.212 -> -0.009 m for a 5 mrad step), the margin rule was
+    # skipped by a Lipschitz filter (1 sample); now it is evaluated at every command.
     from elbowroom.experiments.evaluate_ssm import ssm_metrics
     from elbowroom.experiments.randomized import DEFAULT_DT, scenario_seed
 
     sc = random_scenario(scenario_seed(0).spawn(index + 1)[index], 300, DEFAULT_DT)
-    run = run_supervised(sc, method, P)
-    metrics = ssm_metrics(sc, run, P)
+    run = run_supervised(sc, method, params)
+    metrics = ssm_metrics(sc, run, params)
     assert metrics["towards_inside"] == 0
     assert metrics["negative_towards"] == 0
-    assert run.flag_count("vetoed") + run.flag_count("limited") > 0  # the elbow was busy
+    if elbow:
+        assert run.flag_count("vetoed") + run.flag_count("limited") > 0  # the elbow was busy
     _assert_within_limits(run.q)
