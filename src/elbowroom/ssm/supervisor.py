@@ -266,6 +266,7 @@ class Supervisor:
         self._extra = np.empty(0)  # per-element growth of the current elements, m
         self._ik_cache: dict = {}  # (s, alpha) -> joints, this cycle (_ik)
         self._pose_cache: dict = {}  # s -> path pose, this cycle
+        self._margin_cache: dict = {}  # joints (bytes) -> margins, this cycle
         self._stop = RUNNING
         self._clear_since: float | None = None
         self._inputs.reset()
@@ -402,11 +403,16 @@ class Supervisor:
         return (q - q_task) / self.dt
 
     def _margins(self, q) -> np.ndarray:
-        """Safety-volume margins of the current elements at joints ``q``, shape (K,), m."""
-        kp = _k.key_points(self.robot.geometry, q)
-        radius = self._extra if self._extra.size else None
-        res = self.reference.safety.segment_margin(kp[0], kp[1], kp[2], self._humans, radius)
-        return np.asarray(res.margin, dtype=float).reshape(-1)
+        """Safety-volume margins of the current elements at joints ``q``, shape (K,), m
+        (cached within a cycle: the rule and the elbow's plan ask for the same ``q``)."""
+        key = q.tobytes()
+        out = self._margin_cache.get(key)
+        if out is None:
+            kp = _k.key_points(self.robot.geometry, q)
+            radius = self._extra if self._extra.size else None
+            res = self.reference.safety.segment_margin(kp[0], kp[1], kp[2], self._humans, radius)
+            out = self._margin_cache[key] = np.asarray(res.margin, dtype=float).reshape(-1)
+        return out
 
     def _margin_ok(self, q) -> bool:
         """No negative safety-volume margin lower at ``q`` than at the last command
@@ -537,7 +543,7 @@ class Supervisor:
     def step(self, obstacles, t: float | None = None) -> SupervisorStep:
         """One cycle: the obstacle frame (as :meth:`Avoider.step` takes it) -> command."""
         flags: list[str] = []
-        self._ik_cache, self._pose_cache = {}, {}
+        self._ik_cache, self._pose_cache, self._margin_cache = {}, {}, {}
         now, extra, stale = self._read(obstacles, t, flags)
         if stale and "stale" not in flags and self._n > 0:
             flags.append("stale")
