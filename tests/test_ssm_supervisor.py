@@ -2,6 +2,8 @@
 limits, the free elbow, garbage frames. Separations are checked by dense sampling of the
 capsules here, not with elbowroom.ssm.separation."""
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -22,6 +24,7 @@ from elbowroom.ssm import (
     run_supervised,
     separation,
 )
+from elbowroom.ssm.separation import arm_angle_part
 
 ROBOT = Robot.iiwa7()
 DT = 0.05
@@ -111,10 +114,14 @@ def test_hand_approaching_flange_slows_stops_and_resumes(method, share, start):
     _assert_within_limits(qs)
     # Per pair: S by dense sampling against S_p of the command without the
     # supervisor's braking plan (a lower bound of its own S_p).
+    # The arm angle's part of each step's velocity split off (the elbow's escape is
+    # stopped by its own braking, not by the task's).
+    parts = [np.zeros(7)] + [arm_angle_part(ROBOT, b.q, a.q, DT) for a, b in pairwise(res)]
     inside = np.array([
         np.any(_dense_separation(r.q, np.repeat(h[None, None], 2, 1))
-               < separation(ROBOT, r.q, r.qd, h[None], params).protective - SAMPLING)
-        for r, h in zip(res, hands, strict=True)
+               < separation(ROBOT, r.q, r.qd, h[None], params, qd_alpha=part).protective
+               - SAMPLING)
+        for r, h, part in zip(res, hands, parts, strict=True)
     ])  # fmt: skip
     assert inside.any()  # the hand does come within S_p
     first = int(np.argmax(inside))
@@ -290,7 +297,8 @@ def test_random_scenes_with_garbage_frames(seed, method):
         if prev is not None and clean:
             # S_p of the command without the supervisor's braking plan (a lower bound
             # of its own S_p): pairs inside it are inside the supervisor's too.
-            sp = separation(ROBOT, res.q, res.qd, humans, P).protective
+            qd_alpha = arm_angle_part(ROBOT, res.q, prev.q, DT)
+            sp = separation(ROBOT, res.q, res.qd, humans, P, qd_alpha=qd_alpha).protective
             before = _dense_separation(prev.q, humans)
             after = _dense_separation(res.q, humans)
             towards = (after < sp - SAMPLING) & (after < before - 2 * SAMPLING)
@@ -306,3 +314,39 @@ def _line(q0, offset):
     poses = np.repeat(p0[None], len(times), 0)
     poses[:, :3, 3] += (times / times[-1])[:, None] * offset
     return times, poses
+
+
+LEAN = SSMParameters(  # docs/ssm/lean.toml
+    reaction_time=0.05, human_uncertainty=0.0, robot_uncertainty=0.0,
+    link_radii=(0.0, 0.0, 0.0, 0.0), human_radius=0.0,
+)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("index", "method", "params", "elbow"),
+    [(47, "exact", P, True), (1, "paper", P, True), (23, "none", P, False),
+     (8, "paper", LEAN, True)],
+)  # fmt: skip
+def test_evaluate_scenes_never_move_closer_inside(index, method, params, elbow):
+    # evaluate --ssm's scenes (seed 0) where the previous supervisor moved closer to a
+    # person inside S_p or lowered a negative margin. 47 (exact) and 1 (paper): a
+    # person at the elbow, the elbow escaping; the escape turned towards an element
+    # while inside its protective distance and the braking elbow kept moving closer
+    # (30 and 4 samples); now the elbow's stop is planned (and near a person it can
+    # stop within one cycle, whatever the next frame shows). 23 (none): the person
+    # inside S_p at the start, the robot braking from its nominal speed at the planned
+    # share for two cycles (1 sample); now a protective stop brakes at the whole
+    # acceleration limits and is at rest after one. 8 (paper, lean): the paper's
+    # safety volume jumps (0.212 -> -0.009 m for a 5 mrad step), the margin rule was
+    # skipped by a Lipschitz filter (1 sample); now it is evaluated at every command.
+    from elbowroom.experiments.evaluate_ssm import ssm_metrics
+    from elbowroom.experiments.randomized import DEFAULT_DT, scenario_seed
+
+    sc = random_scenario(scenario_seed(0).spawn(index + 1)[index], 300, DEFAULT_DT)
+    run = run_supervised(sc, method, params)
+    metrics = ssm_metrics(sc, run, params)
+    assert metrics["towards_inside"] == 0
+    assert metrics["negative_towards"] == 0
+    if elbow:
+        assert run.flag_count("vetoed") + run.flag_count("limited") > 0  # the elbow was busy
+    _assert_within_limits(run.q)

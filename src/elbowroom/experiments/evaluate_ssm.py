@@ -14,8 +14,9 @@ S_p from :func:`elbowroom.ssm.separation.separation` with the element's capsule 
 
 - ``towards_inside``: samples :math:`k \ge 1` with a pair whose separation at the
   command, :math:`S_{ij}(q_k, H_k)`, is below its protective distance at the command's
-  speed :math:`(q_k - q_{k-1})/\Delta t` (ISO/TS 15066 S_p without the supervisor's
-  braking plan: a lower bound of the supervisor's own) *and* below
+  speed :math:`(q_k - q_{k-1})/\Delta t`, its arm-angle part split off by
+  :func:`~elbowroom.ssm.separation.arm_angle_part` (ISO/TS 15066 S_p without the
+  supervisor's braking plan: a lower bound of the supervisor's own) *and* below
   :math:`S_{ij}(q_{k-1}, H_k) -` :data:`CLOSER_TOL`: the robot's motion brought a point
   of link i closer to element j while S < S_p.
 - ``negative_towards``: samples :math:`k \ge 1` whose safety-volume margin of the
@@ -47,7 +48,7 @@ from ..kinematics.closed_form import IKStatus
 from ..ssm.driver import run_supervised
 from ..ssm.parameters import SSMParameters
 from ..ssm.scaling import TaskPath
-from ..ssm.separation import separation
+from ..ssm.separation import arm_angle_part, separation
 from ..ssm.supervisor import HALTED
 from .randomized import random_scenario, scenario_seed
 
@@ -64,9 +65,10 @@ WRIST_FLANGE = 3
 TARGET_LOSS_RATIO = 1.0 / 3.0
 
 
-def _pairs(robot, q, qd, segs, radius, params):
-    """S (4, K) and S_p (4, K) at q, qd of the finite elements ``segs`` (K, 2, 3)."""
-    res = separation(robot, q, qd, segs, params, radius)
+def _pairs(robot, q, qd, segs, radius, params, qd_alpha=None):
+    """S (4, K) and S_p (4, K) at q, qd (arm-angle part ``qd_alpha``) of the finite
+    elements ``segs`` (K, 2, 3)."""
+    res = separation(robot, q, qd, segs, params, radius, qd_alpha=qd_alpha)
     return res.separation, res.protective
 
 
@@ -88,7 +90,8 @@ def ssm_metrics(sc, run, params: SSMParameters) -> dict:
         radius = None if rad_all is None else np.asarray(rad_all)[valid]
         if k >= 1:
             qd = (q[k] - q[k - 1]) / dt
-            s_now, sp_now = _pairs(robot, q[k], qd, segs, radius, params)
+            qd_alpha = arm_angle_part(robot, q[k], q[k - 1], dt, sc.config)
+            s_now, sp_now = _pairs(robot, q[k], qd, segs, radius, params, qd_alpha)
             s_prev, _ = _pairs(robot, q[k - 1], np.zeros(7), segs, radius, params)
             towards[k] = bool(np.any((s_now < sp_now) & (s_now < s_prev - CLOSER_TOL)))
         if run.rate[k] < 1.0 and run.progress[k] < path.duration:

@@ -41,8 +41,8 @@ the arm angle at the preferred one: the rigid-elbow baseline). One cycle:
    separation (or the obstacle data is stale, or the final command has :math:`S < S_p`),
    the supervisor brakes at :math:`\Delta r` per cycle down to rate 0 (``stop`` =
    :data:`BRAKING`, then :data:`HALTED`) and stays there until :math:`S \ge S_p +`
-   ``resume_margin``, or the separation rule at the rate a resume takes, has held for
-   ``resume_delay`` (hysteresis), then resumes
+   ``resume_margin``, or the separation rule at the rate a resume takes (at most
+   :data:`RESUME_RATE`), has held for ``resume_delay`` (hysteresis), then resumes
    (``"resumed"``), the rate rising at :math:`\Delta r` per cycle. The arm angle stays
    free throughout: the avoider keeps escaping with the flange stopped.
 4. **Command.** The avoider is stepped once with :math:`T(s + r \Delta t)`. Its command is
@@ -64,10 +64,22 @@ S >= S_p to S < S_p, and no admissible arm angle near it is safe, so the elbow b
 ``"off_path"``), ``"reference_failed"`` (the avoider's step was not ok),
 ``"task_done"``.
 
-Known limits: the stopping distance bound counts the arm angle's own motion (an elbow
-escaping at speed raises S_p for its links, which can keep a stop going while the
-elbow escapes); where no arm angle at the pose avoids a pair that is already inside,
-the braking elbow still moves towards it for the cycles braking takes ("vetoed").
+The arm angle's own motion (:func:`~elbowroom.ssm.separation.separation`'s split: the
+command's joint velocity against the same pose at the last arm angle) is stopped by
+the elbow's braking, not by the task's: an escaping elbow does not raise S_p for the
+pairs it escapes from. Its stop is planned into the separation rule
+(:meth:`Supervisor._elbow_stop_ok`): the arc a stop from the command takes must not
+bring a pair closer inside its at-rest protective distance, nor lower a negative
+safety-volume margin; and near a person (a pair of the elbow links that could be
+inside S_p at the next cycle) the elbow moves no faster than it can stop within one
+cycle, because a person who moves turns the direction from the elbow to them, so
+that whatever the next frame shows, the next command can hold the arm angle. Every
+command is also kept from lowering a negative safety-volume margin (the evaluation's
+"negative margin while moving towards the person"). A protective stop brakes at the
+joints' whole acceleration limits (the planned rate changes use ``braking_share``).
+
+Known limits: the elbow near a person escapes slowly (its one-cycle stop); the
+elbow's plan samples at most :data:`PLAN_SAMPLES` poses of its stop.
 """
 
 from __future__ import annotations
@@ -84,7 +96,7 @@ from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from .parameters import SSMParameters
 from .scaling import TaskPath, admissible, limited_track, stopping_room
-from .separation import separation
+from .separation import FD_STEP, alpha_stopping_time, separation
 
 __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 
@@ -92,6 +104,18 @@ __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 RUNNING, BRAKING, HALTED = 0, 1, 2
 #: Bisection steps of the rate: 2^-12 of the rate's reachable interval (< 1e-3 rate).
 BISECTIONS = 12
+#: Most poses at which the elbow's planned stop is checked (one per cycle of the stop,
+#: evenly spread where the stop takes longer): 12 cycles are 0.6 s at 20 Hz, longer
+#: than the stop of the fastest arm-angle rate within the iiwa's speed limits here.
+PLAN_SAMPLES = 12
+#: Bisection steps of a protective stop's braking rate (:meth:`Supervisor._brake_rate`):
+#: 1/64 of the interval between the planned and the full deceleration.
+BRAKE_BISECTIONS = 6
+#: The rate whose separation rule a stopped robot tests for resuming (with
+#: ``resume_delay``): the lowest task speed worth resuming for, 10 % (the rate then
+#: rises by the largest feasible step per cycle, which a one-cycle jump to full speed
+#: would not show).
+RESUME_RATE = 0.1
 #: A rate below this (a task at 0.1 % of its speed) is taken as 0 where 0 is feasible:
 #: a path running into a limit stops instead of creeping towards it.
 RATE_FLOOR = 1e-3
@@ -113,6 +137,14 @@ ALPHA_RATE_SPAN = 1.0
 #: grid (linspace(-1, 1, 41) steps by 0.05), so the command step can find them; small,
 #: because one cycle's arm-angle rate change is bounded by the joint accelerations.
 ESCAPE_RATES = (-0.1, 0.1, -0.25, 0.25)
+#: How much the safety-volume margin is taken to fall per metre the key points move,
+#: for deciding when an elbow counts as near (must be stoppable within a cycle): the
+#: volume's axes move with the key points (1) and its radius profile stretches with the
+#: link lengths. Not a bound: the paper's volume is discontinuous in the joints
+#: (measured: random scene 8, lean parameters, sample 210: 0.212 m -> -0.009 m for a
+#: 5 mrad step, dense sampling of the segment agrees), so the margin rule itself is
+#: evaluated exactly at every command (_margin_ok) and at every pose of a stop plan.
+MARGIN_LIPSCHITZ = 2.0
 
 
 @dataclass(frozen=True)
@@ -228,7 +260,13 @@ class Supervisor:
         self._rate = self.initial_rate
         self._q: np.ndarray | None = None
         self._qd = np.zeros(7)
+        self._qd_alpha = np.zeros(7)  # the arm-angle part of _qd (separation's split)
+        self._m_before = np.empty(0)  # safety-volume margins at _q, current elements
         self._alpha = (0.0, 0.0)  # arm angles of the last two commands
+        self._extra = np.empty(0)  # per-element growth of the current elements, m
+        self._ik_cache: dict = {}  # (s, alpha) -> joints, this cycle (_ik)
+        self._pose_cache: dict = {}  # s -> path pose, this cycle
+        self._margin_cache: dict = {}  # joints (bytes) -> margins, this cycle
         self._stop = RUNNING
         self._clear_since: float | None = None
         self._inputs.reset()
@@ -256,10 +294,19 @@ class Supervisor:
 
     # ------------------------------------------------------------------ helpers
     def _ik(self, s: float, alpha: float) -> np.ndarray | None:
-        q, status = self.robot.ik_q(self.path.pose(s), alpha, self.config)
-        if status == _k.IKStatus.UNREACHABLE:
-            return None
-        return _unwrap(np.array(q), self._q)
+        """The joints at task time ``s`` and arm angle ``alpha`` (unwrapped towards the
+        last command), or None; cached within a cycle (the rate search, the split and
+        the fallback grid ask for the same poses)."""
+        key = (s, alpha)
+        if key in self._ik_cache:
+            return self._ik_cache[key]
+        pose = self._pose_cache.get(s)
+        if pose is None:
+            pose = self._pose_cache[s] = self.path.pose(s)
+        q, status = self.robot.ik_q(pose, alpha, self.config)
+        out = None if status == _k.IKStatus.UNREACHABLE else _unwrap(np.array(q), self._q)
+        self._ik_cache[key] = out
+        return out
 
     def _rate_step(self, alpha: float) -> float:
         """Largest rate change per cycle within ``braking_share`` of the acceleration limits."""
@@ -280,15 +327,19 @@ class Supervisor:
 
         A free elbow (method other than ``"none"``) also tries the arm angles of
         :data:`ESCAPE_RATES` (arm-angle rates relative to the last one, a subset of the
-        fallback grid of :meth:`_choose`) where the extrapolated one fails the
-        separation rule: the rate is feasible when some reachable elbow motion keeps it.
+        fallback grid of :meth:`_choose`) and the last arm angle held where the
+        extrapolated one fails the separation rule: the rate is feasible when some
+        elbow motion keeps it.
         """
         first = self._candidate_at(rate, alpha, d_rate, extra)
         if first[0] or first[1] != "separation" or not self._free:
             return first
         a1, a0 = self._alpha[1], self._alpha[0]
-        for k in ESCAPE_RATES:
-            a = a1 + self.dt * ((a1 - a0) / self.dt + k * ALPHA_RATE_SPAN)
+        escapes = [a1 + self.dt * ((a1 - a0) / self.dt + k * ALPHA_RATE_SPAN) for k in ESCAPE_RATES]
+        # And the arm angle held: the task's motion alone (the elbow's own is the final
+        # command's business, _choose), so that an elbow that must brake does not
+        # stop the task.
+        for a in [*escapes, a1]:
             res = self._candidate_at(rate, a, d_rate, extra)
             if res[0]:
                 return res
@@ -312,7 +363,9 @@ class Supervisor:
                 return False, "joint_limit", None, int(np.argmin(room)), None
             return False, "path", None, -1, None
         qd = (q - self._q) / dt
-        sep = self._sep(q, qd, rate, d_rate, extra)
+        qd_alpha = self._alpha_part(q, alpha, s_next)
+        sep = self._sep(q, qd, rate, d_rate, extra, qd_alpha)
+        qa = None
         if rate > 0.0:
             ahead = min(s_next + rate * rate * dt / (2.0 * d_rate), self.path.duration)
             qa = self._ik(ahead, alpha)
@@ -321,16 +374,158 @@ class Supervisor:
             out = (qa < self.robot.lower) | (qa > self.robot.upper)
             if out.any():
                 return False, "joint_limit", sep, int(np.argmax(out)), q
-        if not self._sep_ok(sep):
+        if not self._sep_ok(sep) or not self._margin_ok(q):
             return False, "separation", sep, -1, q
-        if rate > 0.0 and self._humans.shape[0] and np.any(sep.separation < sep.protective):
-            # Inside pairs may move on only where the braking stop's end pose (at the
-            # same arm angle) does not bring them closer either.
-            end = self._sep(qa, np.zeros(7), 0.0, d_rate, extra)
+        if rate > 0.0 and self._humans.shape[0]:
             inside = sep.separation < sep.protective - VETO_TOL
-            if np.any(inside & (end.separation < self._before.separation - VETO_TOL)):
-                return False, "separation", sep, -1, q
+            m_neg = bool(np.any(self._m_before < 0.0))
+            if np.any(inside) or m_neg:
+                # Inside pairs may move on only where the braking stop's end pose (at the
+                # same arm angle) does not bring them closer either; nor a negative
+                # safety-volume margin lower.
+                end = self._sep(qa, np.zeros(7), 0.0, d_rate, extra)
+                if np.any(inside & (end.separation < self._before.separation - VETO_TOL)):
+                    return False, "separation", sep, -1, q
+                if m_neg and not self._margin_ok(qa):
+                    return False, "separation", sep, -1, q
+        if not self._elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep):
+            return False, "separation", sep, -1, q
         return True, "", sep, -1, q
+
+    def _alpha_part(self, q, alpha, s_next) -> np.ndarray:
+        """The arm-angle part of the command's joint velocity (separation's split), rad/s:
+        ``q`` against the same pose at the last command's arm angle. Shape (7,)."""
+        if not self._free or alpha == self._alpha[1]:
+            return np.zeros(7)
+        q_task = self._ik(s_next, self._alpha[1])
+        if q_task is None:  # the last arm angle does not reach the pose: all task motion
+            return np.zeros(7)
+        return (q - q_task) / self.dt
+
+    def _margins(self, q) -> np.ndarray:
+        """Safety-volume margins of the current elements at joints ``q``, shape (K,), m
+        (cached within a cycle: the rule and the elbow's plan ask for the same ``q``)."""
+        key = q.tobytes()
+        out = self._margin_cache.get(key)
+        if out is None:
+            kp = _k.key_points(self.robot.geometry, q)
+            radius = self._extra if self._extra.size else None
+            res = self.reference.safety.segment_margin(kp[0], kp[1], kp[2], self._humans, radius)
+            out = self._margin_cache[key] = np.asarray(res.margin, dtype=float).reshape(-1)
+        return out
+
+    def _margin_ok(self, q) -> bool:
+        """No negative safety-volume margin lower at ``q`` than at the last command
+        (the evaluation's "negative margin while moving towards the person")."""
+        if not self._humans.shape[0]:
+            return True
+        after = self._margins(q)
+        return not bool(np.any((after < 0.0) & (after < self._m_before - VETO_TOL)))
+
+    def _elbow_stop_ok(self, q, alpha, s_next, rate, d_rate, extra, qd_alpha, after) -> bool:
+        r"""The elbow's planned stop from the command ``q`` (arm angle ``alpha``, arm-angle
+        part ``qd_alpha`` of its velocity) keeps the separation rule: the elbow braking
+        at constant deceleration over :math:`T_\alpha` (separation's elbow stopping
+        time) turns the arm angle on by :math:`w T_\alpha / 2` while the path stops;
+        at every cycle of the stop (at most :data:`PLAN_SAMPLES` poses) a pair that
+        gets closer must stay outside its at-rest protective distance plus the
+        person's approach during the stop, and no negative safety-volume margin may
+        fall. The actual braking (``"vetoed"``: the admissible arm angle nearest the
+        last one) is at least as fast, so it stops on a prefix of this arc.
+
+        The plan holds for the elements as they are; a person who moves turns the
+        direction from the elbow to them (by up to :math:`v_h \Delta t / d` per cycle at
+        axis distance :math:`d`, any direction when they touch the link). So where a
+        pair of the elbow links could be inside its protective distance at the next
+        cycle (``after``: S and S_p at the command; the person and the elbow each
+        moving one cycle on), or a safety-volume margin negative, the elbow must be
+        able to stop within one cycle (:math:`T_\alpha \le \Delta t`; with the task at
+        rest, on the joints' whole acceleration limits): whatever the next frame shows,
+        the next command can hold the arm angle."""
+        if not self._free or not self._humans.shape[0] or not np.any(qd_alpha != 0.0):
+            return True
+        dt = self.dt
+        w = (alpha - self._alpha[1]) / dt
+        t_a = alpha_stopping_time(self.robot, qd_alpha, self.ssm.braking_share)
+        if not math.isfinite(t_a):
+            return False
+        p = self.ssm
+        rest = p.human_speed * (p.reaction_time + t_a) + p.intrusion + p.human_uncertainty
+        rest += p.robot_uncertainty
+        # Cheap bound first: no point of the two elbow links moves further than the
+        # elbow along its arc (the shoulder and the wrist stay), |w| rho T/2.
+        h = FD_STEP
+        elbow = _k.key_points(self.robot.geometry, np.stack([q + h * qd_alpha, q - h * qd_alpha]))
+        v_elbow = float(np.linalg.norm(elbow[0, 1] - elbow[1, 1])) / (2.0 * h)
+        arc = 0.5 * t_a * v_elbow
+        sep_now = after
+        m_now = self._margins(q)
+        t_p = rate / d_rate * dt if rate > 0.0 else 0.0
+        if np.min(sep_now.separation[1:3]) - arc >= rest:
+            # No pair within the arc's reach; the margin (discontinuous in the joints)
+            # at the stop's end pose still may not be negative and lower.
+            s_end = min(s_next + 0.5 * rate * t_p, self.path.duration)
+            q_end = self._ik(s_end, alpha + 0.5 * w * t_a)
+            if q_end is None:
+                return False
+            m_end = self._margins(q_end)
+            return not bool(np.any((m_end < 0.0) & (m_end < m_now - VETO_TOL)))
+        reach = (p.human_speed + v_elbow) * dt  # one cycle of the person and the elbow
+        near = np.any(after.separation[1:3] - reach < after.protective[1:3]) or np.any(
+            m_now - MARGIN_LIPSCHITZ * reach < 0.0
+        )
+        if near:
+            # With the task at rest (this cycle and the last) the elbow's one-cycle
+            # stop may use the joints' whole acceleration limits, else what the
+            # task's stop leaves (separation's T_alpha).
+            resting = rate == 0.0 and self._rate == 0.0
+            t_hold = float(np.max(np.abs(qd_alpha) / self.robot.max_acceleration))
+            if (t_hold if resting else t_a) > dt * (1.0 + 1e-9):
+                return False
+        # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
+        # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.
+        n = min(max(1, math.ceil(t_a / dt)), PLAN_SAMPLES)
+        prev_sep, prev_m = sep_now, m_now
+        for t in np.linspace(t_a / n, t_a, n):
+            a_t = alpha + w * (t - 0.5 * t * t / t_a)
+            tp = min(t, t_p)
+            s_t = s_next + (rate * (tp - 0.5 * tp * tp / t_p) if t_p > 0.0 else 0.0)
+            q_t = self._ik(min(s_t, self.path.duration), a_t)
+            if q_t is None:
+                return False
+            sep_t = separation(self.robot, q_t, np.zeros(7), self._humans, p, extra)
+            closer = sep_t.separation < prev_sep.separation - VETO_TOL
+            if np.any(closer & (sep_t.separation < rest)):
+                return False
+            m_t = self._margins(q_t)
+            if np.any((m_t < 0.0) & (m_t < prev_m - VETO_TOL)):
+                return False
+            prev_sep, prev_m = sep_t, m_t
+        return True
+
+    def _brake_rate(self, r_lo: float, d_rate: float, alpha: float) -> float:
+        """The rate of a protective stop's cycle: the lowest rate down to
+        ``rate - d_rate / braking_share`` (the joints' whole acceleration limits, not
+        the share the planned rate changes use) whose command at ``alpha`` is within
+        every joint limit, else ``r_lo``; :data:`BRAKE_BISECTIONS` steps."""
+        if r_lo <= 0.0:
+            return 0.0
+        floor = max(0.0, self._rate - d_rate / self.ssm.braking_share)
+
+        def fits(rate):
+            q = self._ik(min(self._s + rate * self.dt, self.path.duration), alpha)
+            return q is not None and admissible(self.robot, q, self._q, self._qd, self.dt)[0]
+
+        if fits(floor):
+            return floor
+        lo, hi = floor, r_lo
+        for _ in range(BRAKE_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if fits(mid):
+                hi = mid
+            else:
+                lo = mid
+        return hi
 
     def _sep_ok(self, after) -> bool:
         """The separation rule of a command (module docstring, step 2): no pair enters
@@ -348,6 +543,7 @@ class Supervisor:
     def step(self, obstacles, t: float | None = None) -> SupervisorStep:
         """One cycle: the obstacle frame (as :meth:`Avoider.step` takes it) -> command."""
         flags: list[str] = []
+        self._ik_cache, self._pose_cache, self._margin_cache = {}, {}, {}
         now, extra, stale = self._read(obstacles, t, flags)
         if stale and "stale" not in flags and self._n > 0:
             flags.append("stale")
@@ -359,13 +555,15 @@ class Supervisor:
         r_lo, r_hi = max(0.0, self._rate - d_rate), min(1.0, self._rate + d_rate)
         limit_joint = -1
         stop_wanted = stale and self._n > 0
-        self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra)
+        self._extra = extra
+        self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra, self._qd_alpha)
+        self._m_before = self._margins(self._q) if self._humans.shape[0] else np.empty(0)
         ok_lo, why_lo, sep_lo, j_lo, _ = self._candidate(r_lo, alpha, d_rate, extra)
         if self._stop != RUNNING:
             clear = sep_lo is not None and sep_lo.slack >= self.ssm.resume_margin
             if not clear and ok_lo:
                 # Or: moving on at the rate a resume takes keeps the separation rule.
-                clear = self._candidate(min(1.0, r_lo + d_rate), alpha, d_rate, extra)[0]
+                clear = self._candidate(min(r_lo + d_rate, RESUME_RATE), alpha, d_rate, extra)[0]
             if clear and not stale:
                 if self._clear_since is None:
                     self._clear_since = now
@@ -375,11 +573,11 @@ class Supervisor:
             else:
                 self._clear_since = None
         if self._stop != RUNNING or stop_wanted:
-            rate = r_lo
+            rate = self._brake_rate(r_lo, d_rate, alpha)
             if self._stop == RUNNING:
                 self._stop = BRAKING
         elif not ok_lo and why_lo == "separation":
-            rate = r_lo
+            rate = self._brake_rate(r_lo, d_rate, alpha)
             self._stop = BRAKING
         elif not ok_lo:
             rate = r_lo  # the path's limits: brake as fast as allowed
@@ -428,12 +626,13 @@ class Supervisor:
         self._d_rate = d_rate
         return self._commit(q, s_next, rate, now, flags, extra, good, limit_joint, ref)
 
-    def _sep(self, q, qd, rate, d_rate, extra):
-        """S and S_p at joints ``q`` moving at ``qd`` with task rate ``rate``: the
-        stopping time is at least the path stop's at ``d_rate`` per cycle,
-        ``ceil(rate / d_rate)`` cycles (bounded by ``rate / d_rate + 1``)."""
+    def _sep(self, q, qd, rate, d_rate, extra, qd_alpha=None):
+        """S and S_p at joints ``q`` moving at ``qd`` (arm-angle part ``qd_alpha``) with
+        task rate ``rate``: the task's stopping time is at least the path stop's at
+        ``d_rate`` per cycle, ``ceil(rate / d_rate)`` cycles (bounded by
+        ``rate / d_rate + 1``)."""
         t_stop = (rate / d_rate + 1.0) * self.dt if rate > 0.0 else 0.0
-        return separation(self.robot, q, qd, self._humans, self.ssm, extra, t_stop)
+        return separation(self.robot, q, qd, self._humans, self.ssm, extra, t_stop, qd_alpha)
 
     def _choose(self, q_ref, ref_ok, s_next, rate, d_rate, extra) -> tuple[np.ndarray, str]:
         """The final command and how it was found ("" for the reference's own).
@@ -457,25 +656,33 @@ class Supervisor:
         dt = self.dt
         before = self._before  # the last command against the current elements
 
-        def safe(q, entering_ok):
+        def safe(q, entering_ok, alpha):
             if not self._humans.shape[0]:
                 return True
+            qd_alpha = self._alpha_part(q, alpha, s_next)
+            after = self._sep(q, (q - self._q) / dt, rate, d_rate, extra, qd_alpha)
             if not entering_ok:
-                return self._sep_ok(self._sep(q, (q - self._q) / dt, rate, d_rate, extra))
-            after = self._sep(q, (q - self._q) / dt, rate, d_rate, extra)
-            inside = after.separation < after.protective - VETO_TOL
-            closer = after.separation < before.separation - VETO_TOL
-            return not bool(np.any(inside & closer))
+                if not self._sep_ok(after):
+                    return False
+            else:
+                inside = after.separation < after.protective - VETO_TOL
+                closer = after.separation < before.separation - VETO_TOL
+                if np.any(inside & closer):
+                    return False
+            return self._margin_ok(q) and self._elbow_stop_ok(
+                q, alpha, s_next, rate, d_rate, extra, qd_alpha, after
+            )
 
         if (
             ref_ok
             and admissible(self.robot, q_ref, self._q, self._qd, dt)[0]
-            and safe(q_ref, False)
+            and safe(q_ref, False, float(self.robot.arm_angle(q_ref)))
         ):
             return q_ref, ""
         a1, a0 = self._alpha[1], self._alpha[0]
-        rate = (a1 - a0) / dt
-        grid = a1 + dt * (rate + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
+        # (Not ``rate``: safe() reads the task rate of this cycle from the closure.)
+        w_alpha = (a1 - a0) / dt
+        grid = a1 + dt * (w_alpha + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
         goal = float(self.robot.arm_angle(q_ref)) if ref_ok else a1
         # Also the arm angle held (the elbow at rest) and the reference's, if in range.
         grid = np.append(grid, [a1, min(max(goal, grid[0]), grid[-1])])
@@ -495,7 +702,7 @@ class Supervisor:
         if ref_ok:
             for i in sorted(order, key=lambda i: abs(grid[i] - goal)):
                 q = admissible_q(i)
-                if q is not None and safe(q, False):
+                if q is not None and safe(q, False, grid[i]):
                     return q, "limited"
         nearest = None
         for i in sorted(order, key=lambda i: abs(grid[i] - a1)):
@@ -504,7 +711,7 @@ class Supervisor:
                 continue
             if nearest is None:
                 nearest = q
-            if safe(q, True):
+            if safe(q, True, grid[i]):
                 return q, "vetoed"
         if nearest is not None:
             return nearest, "vetoed"
@@ -541,14 +748,18 @@ class Supervisor:
 
     def _commit(self, q, s_next, rate, now, flags, extra, good, limit_joint, ref):
         qd = (q - self._q) / self.dt
-        sep = self._sep(q, qd, rate, self._d_rate, extra)
+        alpha = float(self.robot.arm_angle(q))
+        # Braking off the path: no pose to split at, all of it counts as task motion.
+        qd_alpha = np.zeros(7) if "off_path" in flags else self._alpha_part(q, alpha, s_next)
+        sep = self._sep(q, qd, rate, self._d_rate, extra, qd_alpha)
         if self._stop == RUNNING and not self._sep_ok(sep):
             self._stop = BRAKING  # brake from the next cycle on
             flags.append("protective_stop")
         if self._stop == BRAKING and rate <= 0.0:
             self._stop = HALTED
-        self._alpha = (self._alpha[1], float(self.robot.arm_angle(q)))
+        self._alpha = (self._alpha[1], alpha)
         self._q, self._qd, self._s, self._rate = q, qd, s_next, rate
+        self._qd_alpha = qd_alpha
 
         self._clock, self._n = now, self._n + 1
         self._inputs.done(now)
