@@ -10,7 +10,12 @@ elements at the commanded posture); ``oracle_margin_m`` and ``bound_tol_m`` (the
 oracle's margin at that sample and the grid tolerance of its bound);
 ``infeasible`` (flagged by the method; always False for ``none``);
 ``within_limits``; ``joint_speed_fraction`` (largest joint speed over its limit,
-first-order difference to the previous sample); ``tracking_m``. ``scenarios``:
+first-order difference to the previous sample); ``joint_acceleration_fraction`` and
+``joint_jerk_fraction`` (largest joint acceleration and jerk over their limits, second
+and third backward differences, 0 where undefined:
+:func:`elbowroom.experiments.evaluate.limit_fractions`); ``accel_demanded`` (the stage
+flagged that the task's path alone demands more at every arm angle near the request;
+always False without the stage); ``tracking_m``. ``scenarios``:
 :func:`elbowroom.experiments.evaluate.metrics` per scenario and method, with the scenario's
 task kind, arm count, pole and hand-speed bound. ``poles``: the paper method's
 metrics per scenario and sweep pole. ``scenarios.json``: every drawn parameter.
@@ -32,7 +37,10 @@ SPEED_TOL = 1e-9
 SAMPLE_COLUMNS = (
     "scenario", "method", "sample", "t_s", "alpha_rad", "margin_m", "oracle_margin_m",
     "bound_tol_m", "infeasible", "within_limits", "joint_speed_fraction", "tracking_m",
+    "joint_acceleration_fraction", "joint_jerk_fraction", "accel_demanded",
 )  # fmt: skip
+#: Methods that run through the hardware stage when it is on (the others are bounds).
+STAGED_METHODS = ("none", "paper", "exact")
 
 
 def _have_pyarrow() -> bool:
@@ -64,6 +72,9 @@ def _sample_columns(results: list[dict], methods) -> dict[str, np.ndarray]:
             cols["within_limits"].append(s["within_limits"])
             cols["joint_speed_fraction"].append(s["joint_speed_fraction"])
             cols["tracking_m"].append(s["tracking_m"])
+            cols["joint_acceleration_fraction"].append(s["joint_acceleration_fraction"])
+            cols["joint_jerk_fraction"].append(s["joint_jerk_fraction"])
+            cols["accel_demanded"].append(s["accel_demanded"])
     return {k: np.concatenate(v) for k, v in cols.items()}
 
 
@@ -137,6 +148,7 @@ def summarize(results: list[dict], methods) -> list[dict]:
         finite = margin[np.isfinite(margin)]
         infeasible = [row["infeasible"] for row in rows]
         above = [row["above_oracle"] for row in rows]
+        demanded = [row.get("accel_demanded") for row in rows]
         table.append({
             "method": m,
             "scenarios": len(rows),
@@ -155,6 +167,16 @@ def summarize(results: list[dict], methods) -> list[dict]:
             "nan_count": int(sum(row["nan_count"] for row in rows)),
             "outside_limits": int(sum(row["outside_limits"] for row in rows)),
             "above_oracle": None if None in above else int(sum(above)),
+            "hardware_stage": all(row.get("hardware_stage", False) for row in rows),
+            "peak_joint_acceleration_fraction": max(row["peak_joint_acceleration_fraction"]
+                                                    for row in rows),
+            "median_peak_joint_acceleration_fraction": float(np.median(
+                [row["peak_joint_acceleration_fraction"] for row in rows])),
+            "peak_joint_jerk_fraction": max(row["peak_joint_jerk_fraction"] for row in rows),
+            "samples_above_acceleration": int(sum(row["samples_above_acceleration"]
+                                                  for row in rows)),
+            "samples_above_jerk": int(sum(row["samples_above_jerk"] for row in rows)),
+            "accel_demanded": None if None in demanded else int(sum(demanded)),
         })  # fmt: skip
     return table
 
@@ -163,14 +185,40 @@ def _target(name, value, target, passed) -> dict:
     return {"target": name, "value": value, "required": target, "passed": passed}
 
 
+def _limit_targets(summary: list[dict]) -> list[dict]:
+    """Issue 14: no sample above the joint acceleration and jerk limits, for every method
+    run through the hardware stage; the samples the task's path alone demands more
+    (``accel_demanded``) counted. Informational for methods run without the stage."""
+    out = []
+    for row in summary:
+        m = row["method"]
+        if m not in STAGED_METHODS:
+            continue
+        staged = row["hardware_stage"]
+        how = "hardware stage" if staged else "own commands, no hardware stage"
+        for key, what in (("samples_above_acceleration", "acceleration"),
+                          ("samples_above_jerk", "jerk")):  # fmt: skip
+            v = row[key]
+            out.append(_target(f"{m} samples above the joint {what} limits ({how})", v,
+                               "== 0" if staged else "(informational)",
+                               (v == 0) if staged else None))  # fmt: skip
+        if row["accel_demanded"] is not None:
+            out.append(_target(f"  {m} samples where the task's path alone demands more"
+                               " (accel_demanded)", row["accel_demanded"], "(informational)",
+                               None))  # fmt: skip
+    return out
+
+
 def targets(results: list[dict], summary: list[dict], methods) -> list[dict]:
-    """The issue's targets (issue 4), measured; ``passed`` None where not measurable."""
+    """The issues' targets (issues 4 and 14), measured; ``passed`` None where not
+    measurable."""
     by = {row["method"]: row for row in summary}
     out = []
     need = {"exact", "oracle", "paper"}
     if not need <= set(methods):
         missing = ", ".join(sorted(need - set(methods)))
-        return [_target(f"exact vs oracle and paper ({missing} not run)", None, None, None)]
+        return [_target(f"exact vs oracle and paper ({missing} not run)", None, None, None),
+                *_limit_targets(summary)]  # fmt: skip
     ex = _pooled(results, "exact", "margin")
     inf_ex = _pooled(results, "exact", "infeasible")
     om = np.concatenate([r["oracle_margin"] for r in results])
@@ -188,7 +236,13 @@ def targets(results: list[dict], summary: list[dict], methods) -> list[dict]:
     v = by["exact"]["peak_joint_speed_fraction"]
     out.append(_target("exact peak joint speed / iiwa 7 limit", v, "<= 1", v <= 1.0 + SPEED_TOL))
     v = by["exact"]["max_tracking_m"]
-    out.append(_target("exact max tracking error, m", v, "<= 1e-9", v <= 1e-9))
+    if by["exact"].get("hardware_stage"):
+        # The executed command lags the pose where the stage limits it (its start from
+        # rest, accel_demanded): the IK's own tracking is judged without the stage.
+        out.append(_target("exact max tracking error of the executed command, m", v,
+                           "(informational)", None))  # fmt: skip
+    else:
+        out.append(_target("exact max tracking error, m", v, "<= 1e-9", v <= 1e-9))
     v = sum(row["nan_count"] for row in summary)
     out.append(_target("NaN values, all methods", v, "== 0", v == 0))
     false_ok = int(np.count_nonzero(~inf_ex & (om + tol < 0.0)))
@@ -217,12 +271,14 @@ def targets(results: list[dict], summary: list[dict], methods) -> list[dict]:
             out.append(_target(
                 "fewest samples below -1 mm where oracle >= 50 mm, any speed-admissible path",
                 int(sum(fewest)), "(informational)", None))  # fmt: skip
-    return out
+    return out + _limit_targets(summary)
 
 
 def _fmt(key: str, v) -> str:
     if v is None:
         return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float) and not math.isfinite(v):
         return str(v)
     if key.endswith("_m") and "tracking" not in key:
@@ -243,16 +299,23 @@ _LABELS = {
     "max_tracking_m": "max tracking (m)",
     "infeasible": "flagged infeasible", "nan_count": "NaN", "outside_limits": "outside limits",
     "above_oracle": "above oracle",
+    # Issue 14, appended so that the columns before keep their places.
+    "peak_joint_acceleration_fraction": "peak joint accel / limit",
+    "peak_joint_jerk_fraction": "peak joint jerk / limit",
+    "samples_above_acceleration": "samples above accel limit",
+    "samples_above_jerk": "samples above jerk limit",
+    "accel_demanded": "accel demanded by task",
+    "hardware_stage": "hardware stage",
 }  # fmt: skip
 
 
 def markdown_summary(summary: list[dict]) -> str:
-    """The summary table in Markdown."""
+    """The summary table in Markdown (columns of a summary without a key: n/a)."""
     keys = list(_LABELS)
     lines = ["| " + " | ".join(_LABELS[k] for k in keys) + " |",
              "|" + "---|" * len(keys)]  # fmt: skip
     for row in summary:
-        lines.append("| " + " | ".join(_fmt(k, row[k]) for k in keys) + " |")
+        lines.append("| " + " | ".join(_fmt(k, row.get(k)) for k in keys) + " |")
     return "\n".join(lines)
 
 
@@ -306,6 +369,25 @@ def write_summary(out: Path, summary, target_rows, results, methods, fmt, seed, 
     write_text(out / "targets.json", json.dumps(target_rows, indent=2) + "\n")
     files.append(out / "targets.json")
     fmt_text = "Parquet (pyarrow)" if fmt == "parquet" else "CSV (pyarrow not installed)"
+    staged = [row["method"] for row in summary if row["method"] in STAGED_METHODS]
+    if not staged:
+        stage_text = ""
+    elif all(row["hardware_stage"] for row in summary if row["method"] in staged):
+        stage_text = (
+            f"{', '.join(staged)} ran through the hardware stage (acceleration guard and"
+            " jerk-limited Ruckig stage): their joints and margins are the executed commands;"
+            " the stage starts at rest at the first command. hindsight and oracle are bounds"
+            " on arm-angle paths (hindsight with the joint speed limits only, the oracle with"
+            " none) and never run through it: their acceleration and jerk are not judged."
+            " Acceleration and jerk: backward differences of the joints at dt, as fractions"
+            " of robot.max_acceleration and robot.max_jerk."
+        )
+    else:
+        stage_text = (
+            f"{', '.join(staged)} ran without the hardware stage (--no-hardware-stage): the"
+            " methods' own commands. Acceleration and jerk: backward differences of the"
+            " joints at dt, as fractions of robot.max_acceleration and robot.max_jerk."
+        )
     md = [
         "# Evaluation",
         "",
@@ -318,12 +400,13 @@ def write_summary(out: Path, summary, target_rows, results, methods, fmt, seed, 
         if "exact" in methods
         else "`exact` was not available (Avoider.METHODS) and is not in the table.",
         f"Per-sample results: samples.{fmt} ({fmt_text}); per scenario: scenarios.{fmt}.",
+        stage_text,
         "",
         "## Per method",
         "",
         markdown_summary(summary),
         "",
-        "## Targets (issue 4)",
+        "## Targets (issues 4 and 14)",
         "",
         markdown_targets(target_rows),
         "",

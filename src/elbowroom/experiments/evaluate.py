@@ -12,11 +12,22 @@ summary per method (Markdown and CSV), the issue's targets and plots.
 
 Methods
 -------
+``none``, ``paper`` and ``exact`` run through the hardware stage by default
+(``hardware_stage=True``, :class:`~elbowroom.control.avoider.Avoider`'s default: the
+acceleration guard and the jerk-limited Ruckig stage): their joints and margins are the
+*executed* commands', within the joint speed, acceleration and jerk limits, and the stage
+starts at rest at the first command while the task's path already moves (it catches up
+over the first samples: a tracking error there). ``hardware_stage=False``
+(``--no-hardware-stage``) gives the methods' own commands, as before issue 14.
+
 ``none``
-    :math:`\alpha` = preferred (0) at every sample: the IK at the preferred arm
-    angle, margins measured against the real obstacles.
+    :math:`\alpha` = preferred (0) at every sample: ``run(scenario, "none")``
+    through the stage; without it, the IK at the preferred arm angle (vectorized).
+    Margins measured against the real obstacles.
 ``paper``
-    :func:`~elbowroom.experiments.simulation.run_batch` (Algorithm 1 with the errata fixed).
+    ``run(scenario, "paper")`` through the stage; without it
+    :func:`~elbowroom.experiments.simulation.run_batch` (Algorithm 1 with the errata
+    fixed, vectorized).
 ``exact``
     :func:`~elbowroom.experiments.simulation.run` with ``method="exact"`` and the task preview
     (``preview=True``: the robot's own planned poses over the next 1.5 s, which it
@@ -34,13 +45,22 @@ Methods
     :func:`~elbowroom.experiments.oracles.oracle`). Its margin is the per-sample upper bound
     for every method.
 
+``hindsight`` and ``oracle`` never run through the hardware stage: they are bounds on
+arm-angle paths (hindsight with the joint speed limits only, the oracle with none), so
+their acceleration and jerk fractions are far above 1 and are not judged.
+
 Metrics per method and scenario: share of samples with negative margin, minimum
 and 1st-percentile margin, peak joint speed as a fraction of the limits, peak
 :math:`|\dot\alpha|` and :math:`|\ddot\alpha|` (first-order differences of the
 commanded arm angle, wrapped), largest tracking error, samples flagged infeasible,
-non-finite values, samples outside the joint limits, and samples above the oracle
-bound. The paper's method is also run over :data:`SWEEP_POLES` on every scenario
-(clearance vs smoothness).
+non-finite values, samples outside the joint limits, samples above the oracle
+bound, and (issue 14) peak joint acceleration and jerk as fractions of
+``robot.max_acceleration`` / ``robot.max_jerk`` with the samples above each limit
+(:func:`limit_fractions`) and the samples the stage flagged ``accel_demanded`` (the
+task's path alone demands more than the limits at every arm angle near the request: the
+stage then follows within the limits, off the pose). The paper's method is also run over
+:data:`SWEEP_POLES` on every scenario (clearance vs smoothness; the filter's own commands,
+:func:`~elbowroom.experiments.simulation.run_batch`, in both modes).
 
 Parallel runs
 -------------
@@ -63,6 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.avoider import Avoider
+from ..control.hardware import limit_excess
 from ..errors import InputError
 from .oracles import (
     HINDSIGHT_GRID,
@@ -86,6 +107,7 @@ __all__ = [
     "available_methods",
     "evaluate",
     "hindsight",
+    "limit_fractions",
     "metrics",
     "oracle",
     "random_scenario",
@@ -110,6 +132,13 @@ MAX_SAMPLES = 20_000
 MAX_SCENARIOS = 100_000
 #: Most local worker processes.
 MAX_WORKERS = 256
+#: A sample counts as above a joint acceleration or jerk limit when its finite-difference
+#: fraction exceeds 1 by more than this (relative): the stage's Ruckig trajectories hold
+#: their limits to 1e-12 absolute (its README), and rounding of q (~1e-16 rad) divided by
+#: dt^2 or dt^3 at 50 ms stays below 1e-11 of the iiwa's limits; measured, the exact
+#: method through the stage peaks at 1 + 4e-16 of the acceleration limit (scenario 0 of
+#: seed 0). hardware.LIMIT_RTOL is the same allowance for the stage's own checks.
+LIMIT_TOL = 1e-9
 
 
 def available_methods() -> tuple[str, ...]:
@@ -120,31 +149,47 @@ def available_methods() -> tuple[str, ...]:
 # --------------------------------------------------------------------------- methods
 
 
-def _from_record(method: str, record, t0) -> MethodResult:
+def _from_record(method: str, record, t0, infeasible=True) -> MethodResult:
+    """A run record as a :class:`MethodResult`; ``meta["accel_demanded"]``: a mask (N,) of
+    the samples the stage flagged ``accel_demanded`` (None without the stage)."""
+    demanded = None
+    if record.meta.get("hardware_stage"):
+        demanded = np.zeros(record.n_steps, bool)
+        demanded[np.asarray(record.meta.get("accel_demanded_samples", []), int)] = True
     return MethodResult(
-        method, np.asarray(record.alpha_f, float), record.q, record.margin, ~record.feasible,
-        record.tracking_position, record.tracking_rotation, runtime_s=time.perf_counter() - t0,
+        method, np.asarray(record.alpha_f, float), record.q, record.margin,
+        ~record.feasible if infeasible else None, record.tracking_position,
+        record.tracking_rotation, runtime_s=time.perf_counter() - t0,
+        meta={"hardware_stage": bool(record.meta.get("hardware_stage")),
+              "accel_demanded": demanded},
     )  # fmt: skip
 
 
-def run_method(scenario: Scenario, method: str) -> MethodResult:
-    """Run one of :data:`METHODS` on a scenario."""
+def run_method(scenario: Scenario, method: str, *, hardware_stage: bool = True) -> MethodResult:
+    """Run one of :data:`METHODS` on a scenario.
+
+    ``hardware_stage`` (none, paper, exact; default True): through the hardware stage,
+    the executed commands (``run(scenario, method, hardware_stage=True)``); False: the
+    methods' own commands (none and paper vectorized). hindsight and the oracle ignore it.
+    """
     t0 = time.perf_counter()
     if method == "none":
+        if hardware_stage:
+            # The hold method never flags infeasible samples (as the vectorized path).
+            return _from_record("none", run(scenario, "none"), t0, infeasible=False)
         alpha = np.full(scenario.n_steps, scenario.preferred)
-        return _direct(scenario, "none", alpha, None, t0)
+        meta = {"hardware_stage": False, "accel_demanded": None}
+        return _direct(scenario, "none", alpha, None, t0, meta=meta)
     if method == "paper":
-        return _from_record("paper", run_batch(scenario), t0)
+        record = run(scenario, "paper") if hardware_stage else run_batch(scenario)
+        return _from_record("paper", record, t0)
     if method == "exact":
         if "exact" not in Avoider.METHODS:
             raise InputError(
                 f"method: 'exact' is not available in this installation (Avoider.METHODS ="
                 f" {Avoider.METHODS})"
             )
-        # The method's own commands, as for paper, none, hindsight and the oracle (none of
-        # which runs the hardware stage): the stage's price is measured on its own
-        # (benchmarks/hardware_avoider.py, README).
-        record = run(scenario, "exact", preview=True, hardware_stage=False)
+        record = run(scenario, "exact", preview=True, hardware_stage=bool(hardware_stage))
         return _from_record("exact", record, t0)
     if method == "hindsight":
         return hindsight(scenario)
@@ -168,13 +213,57 @@ def speed_fraction(scenario: Scenario, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def limit_fractions(scenario: Scenario, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Per sample, the largest joint acceleration and jerk as fractions of the limits.
+
+    Backward finite differences at ``scenario.dt``, as
+    :func:`~elbowroom.control.hardware.limit_excess` (and benchmarks/hardware_avoider.py):
+    :math:`\max_j |q_{n,j} - 2 q_{n-1,j} + q_{n-2,j}| / (\Delta t^2 \ddot q_{max,j})` and
+    :math:`\max_j |q_{n,j} - 3 q_{n-1,j} + 3 q_{n-2,j} - q_{n-3,j}| / (\Delta t^3
+    \dddot q_{max,j})`. The first two (three) samples, where the difference is not
+    defined, are 0: nothing is assumed before sample 0 (the task's path already moves
+    there; a run through the hardware stage starts at rest at its first command).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``dt`` and ``robot.max_acceleration``, ``robot.max_jerk``.
+    q : array, shape (N, 7)
+        Joint positions, rad.
+
+    Returns
+    -------
+    acceleration, jerk : arrays, shape (N,)
+    """
+    dt, robot = scenario.dt, scenario.robot
+    acc, jerk = np.zeros(len(q)), np.zeros(len(q))
+    d2 = np.diff(q, n=2, axis=0)
+    d3 = np.diff(d2, axis=0)
+    acc[2:] = np.max(np.abs(d2) / (dt * dt * robot.max_acceleration), axis=1, initial=0.0)
+    jerk[3:] = np.max(np.abs(d3) / (math.pow(dt, 3) * robot.max_jerk), axis=1, initial=0.0)
+    return acc, jerk
+
+
 def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = None) -> dict:
     """Headline numbers of one method on one scenario (JSON-serializable).
 
     ``bound`` is the oracle's result, for ``above_oracle``: samples within the
     joint limits whose margin exceeds the oracle's by more than its ``bound_tol``.
+    ``peak_joint_acceleration_fraction`` and ``peak_joint_jerk_fraction``:
+    :func:`~elbowroom.control.hardware.limit_excess` (0 below 4 samples);
+    ``samples_above_acceleration`` / ``samples_above_jerk``: samples whose
+    :func:`limit_fractions` exceed 1 by more than :data:`LIMIT_TOL`;
+    ``accel_demanded``: samples the stage flagged so (None without the stage);
+    ``hardware_stage``: whether ``res`` ran through it.
     """
     dt = scenario.dt
+    acc, jerk = limit_fractions(scenario, res.q)
+    if len(res.q) >= 4:
+        ex = limit_excess(res.q, dt, scenario.robot)
+        peak_acc, peak_jerk = float(ex.acceleration.max()), float(ex.jerk.max())
+    else:  # limit_excess needs 4 samples; the jerk is not defined, the acceleration maybe
+        peak_acc, peak_jerk = float(acc.max()), 0.0
+    demanded = res.meta.get("accel_demanded")
     da = _wrapped_diff(res.alpha) / dt
     dda = np.diff(da) / dt
     finite = np.isfinite(res.margin)
@@ -194,6 +283,12 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
         "nan_count": nan,
         "outside_limits": int(np.count_nonzero(~inside)),
         "above_oracle": None,
+        "hardware_stage": bool(res.meta.get("hardware_stage", False)),
+        "peak_joint_acceleration_fraction": peak_acc,
+        "peak_joint_jerk_fraction": peak_jerk,
+        "samples_above_acceleration": int(np.count_nonzero(acc > 1.0 + LIMIT_TOL)),
+        "samples_above_jerk": int(np.count_nonzero(jerk > 1.0 + LIMIT_TOL)),
+        "accel_demanded": None if demanded is None else int(np.count_nonzero(demanded)),
     }
     if bound is not None:
         above = inside & (res.margin > bound.margin + bound.bound_tol)
@@ -204,8 +299,9 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
 # --------------------------------------------------------------------------- one scenario
 
 
-def _run_methods(sc: Scenario, methods) -> tuple[dict, int | None]:
-    """Every method on one scenario; the oracle and hindsight share one grid.
+def _run_methods(sc: Scenario, methods, hardware_stage: bool = True) -> tuple[dict, int | None]:
+    """Every method on one scenario; the oracle and hindsight share one grid;
+    ``hardware_stage``: :func:`run_method`'s.
 
     Also returns the fewest samples below :data:`TARGET_EXACT_MARGIN` where the
     oracle keeps :data:`TARGET_ORACLE_MARGIN` that any joint-speed-admissible path
@@ -224,7 +320,7 @@ def _run_methods(sc: Scenario, methods) -> tuple[dict, int | None]:
                 results[m] = hindsight(sc, _grid_data=sub)
             results[m].runtime_s = time.perf_counter() - t0
         else:
-            results[m] = run_method(sc, m)
+            results[m] = run_method(sc, m, hardware_stage=hardware_stage)
     protected_bad = None
     if both:
         orc = results["oracle"].margin
@@ -247,16 +343,21 @@ def _scenario_task(spec: dict) -> dict:
     """Evaluate every method on one scenario (runs in a worker); plain data out."""
     index = spec["index"]
     sc = random_scenario(spec["seed"], spec["n_samples"], spec["dt"])
-    results, protected_bad = _run_methods(sc, spec["methods"])
+    results, protected_bad = _run_methods(sc, spec["methods"], spec.get("hardware_stage", True))
     bound = results.get("oracle")
     info = _scenario_info(index, sc)
     rows = [{**info, "method": m, **metrics(sc, r, bound)} for m, r in results.items()]
+    fractions = {m: limit_fractions(sc, r.q) for m, r in results.items()}
     samples = {
         m: {
             "alpha": r.alpha, "margin": r.margin,
             "infeasible": np.zeros(sc.n_steps, bool) if r.infeasible is None else r.infeasible,
             "within_limits": sc.robot.within_limits(r.q),
             "joint_speed_fraction": speed_fraction(sc, r.q),
+            "joint_acceleration_fraction": fractions[m][0],
+            "joint_jerk_fraction": fractions[m][1],
+            "accel_demanded": np.zeros(sc.n_steps, bool)
+            if r.meta.get("accel_demanded") is None else r.meta["accel_demanded"],
             "tracking_m": r.tracking_position,
         }
         for m, r in results.items()
@@ -328,7 +429,8 @@ class EvaluationResult:
 
     ``summary``: one row per method (the summary table); ``targets``: the
     issue's targets (value, target, passed); ``format``: ``"parquet"`` or
-    ``"csv"``; ``files``: paths written.
+    ``"csv"``; ``files``: paths written; ``hardware_stage``: whether none, paper and
+    exact ran through the hardware stage.
     """
 
     out_dir: Path
@@ -341,6 +443,7 @@ class EvaluationResult:
     targets: list[dict]
     files: list[Path] = field(default_factory=list)
     wall_time_s: float = 0.0
+    hardware_stage: bool = True
 
 
 def _check_int(value, name: str, low: int, high: int | None = None) -> int:
@@ -364,6 +467,7 @@ def evaluate(
     poles=SWEEP_POLES,
     plots: bool = True,
     progress=None,
+    hardware_stage: bool = True,
 ) -> EvaluationResult:
     """Run ``n_scenarios`` random scenarios with every method and write the results.
 
@@ -390,6 +494,11 @@ def evaluate(
     plots : bool
         Write the PNG plots (needs matplotlib).
     progress : callable(done, total), optional
+    hardware_stage : bool
+        Run none, paper and exact through the hardware stage (default True: the
+        executed commands, within the joint acceleration and jerk limits); False: the
+        methods' own commands (the CLI's ``--no-hardware-stage``). hindsight and the
+        oracle are bounds on arm-angle paths and never run through it.
 
     Returns
     -------
@@ -406,13 +515,16 @@ def evaluate(
     for m in methods:
         if m not in available_methods():
             raise InputError(f"methods: expected some of {available_methods()}, got {m!r}")
+    if not isinstance(hardware_stage, bool | np.bool_):
+        raise InputError(f"hardware_stage: expected True or False, got {hardware_stage!r}")
+    hardware_stage = bool(hardware_stage)
     poles = tuple(float(p) for p in poles)
     if any(not (math.isfinite(p) and p > 0) for p in poles):
         raise InputError(f"poles: expected positive finite numbers, got {poles!r}")
     children = scenario_seed(seed).spawn(n_scenarios)
     specs = [
         {"index": i, "seed": ss, "n_samples": n_samples, "dt": float(dt), "methods": methods,
-         "poles": poles}
+         "poles": poles, "hardware_stage": hardware_stage}
         for i, ss in enumerate(children)
     ]  # fmt: skip
     results = _map(specs, workers, scheduler, progress)
@@ -426,11 +538,11 @@ def evaluate(
     files += io.write_summary(out, summary, targets, results, methods, fmt, seed, n_samples, dt)
     if plots:
         files += io.write_plots(out, results, methods)
-        files += _worst_pages(out, results, specs, methods)
+        files += _worst_pages(out, results, specs, methods, hardware_stage)
     wall = time.perf_counter() - t_start
     timing = {
-        "wall_time_s": wall, "workers": workers, "scheduler": None if scheduler is None
-        else str(scheduler), "per_method_s": {
+        "wall_time_s": wall, "hardware_stage": hardware_stage, "workers": workers,
+        "scheduler": None if scheduler is None else str(scheduler), "per_method_s": {
             k: float(sum(r["runtime_s"].get(k, 0.0) for r in results))
             for k in (*methods, "pole_sweep")},
     }  # fmt: skip
@@ -440,14 +552,16 @@ def evaluate(
     files.append(out / "timing.json")
     return EvaluationResult(
         out, fmt, methods, "exact" in methods, n_scenarios, n_samples, summary, targets,
-        files, wall,
+        files, wall, hardware_stage,
     )  # fmt: skip
 
 
-def _worst_pages(out: Path, results: list, specs: list, methods) -> list[Path]:
+def _worst_pages(out: Path, results: list, specs: list, methods,
+                 hardware_stage: bool = True) -> list[Path]:  # fmt: skip
     """The interactive page (:mod:`elbowroom.viz.viewer`) of the worst scenario per method
     with a run record ("paper", "exact"): the one with the largest share of negative
-    margin. Skipped, with a note on stderr, when plotly is not installed."""
+    margin, run as in the evaluation (``hardware_stage``). Skipped, with a note on
+    stderr, when plotly is not installed."""
     try:
         from ..viz.viewer import write_html
     except ImportError:  # pragma: no cover - the viewer extra is optional
@@ -461,11 +575,10 @@ def _worst_pages(out: Path, results: list, specs: list, methods) -> list[Path]:
         worst = int(np.argmax(shares))
         spec = next(sp for sp in specs if sp["index"] == results[worst]["index"])
         sc = random_scenario(spec["seed"], spec["n_samples"], spec["dt"])
-        record = (
-            run_batch(sc)
-            if method == "paper"
-            else run(sc, method, preview=True, hardware_stage=False)
-        )
+        if method == "paper" and not hardware_stage:
+            record = run_batch(sc)
+        else:
+            record = run(sc, method, preview=method == "exact", hardware_stage=hardware_stage)
         try:
             pages.append(write_html(record, out / f"worst_{method}.html",
                                     title=f"worst {method} scenario: {sc.name}"))  # fmt: skip
@@ -481,7 +594,7 @@ def register(subparsers) -> None:
     """Add ``elbowroom evaluate`` to an ``argparse`` subparsers object.
 
     ``elbowroom evaluate [--scenarios N] [--seed S] [--workers W] [--scheduler ADDRESS]
-    [--out DIR] [--samples M]``; the handler returns 0.
+    [--out DIR] [--samples M] [--no-hardware-stage]``; the handler returns 0.
     """
     p = subparsers.add_parser(
         "evaluate",
@@ -490,7 +603,9 @@ def register(subparsers) -> None:
         " (when available), hindsight (the best joint-speed-admissible path, knowing the"
         " future) and the oracle (the best angle per sample, ignoring dynamics); write"
         " per-sample results (Parquet or CSV), a summary table (Markdown, CSV), the targets"
-        " and plots.",
+        " and plots. none, paper and exact run through the hardware stage (acceleration"
+        " guard and jerk-limited Ruckig stage) unless --no-hardware-stage; hindsight and the"
+        " oracle are bounds on arm-angle paths (joint speed limits only) and never do.",
     )
     p.add_argument(
         "--scenarios",
@@ -554,6 +669,14 @@ def register(subparsers) -> None:
         help="with --ssm: a TOML file whose [ssm] table sets the SSM parameters (default:"
         " SSMParameters())",
     )
+    p.add_argument(
+        "--no-hardware-stage",
+        dest="hardware_stage",
+        action="store_false",
+        help="none, paper and exact without the hardware stage: the methods' own commands"
+        " (default: through it, the executed commands within the joint acceleration and"
+        " jerk limits; hindsight and the oracle never run through it)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_cmd_evaluate)  # fmt: skip
 
@@ -585,8 +708,14 @@ def _cmd_evaluate(args) -> int:
         return _cmd_evaluate_ssm(args, say, workers)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
     methods = available_methods()
+    stage = getattr(args, "hardware_stage", True)
     say(f"elbowroom evaluate: {args.scenarios} scenarios x {args.samples} samples, seed"
         f" {args.seed}, methods {', '.join(methods)}, on {where} -> {args.out}")  # fmt: skip
+    if stage:
+        say("  hardware stage: on for none, paper, exact (hindsight and oracle are bounds"
+            " with the joint speed limits only and never run through it)")  # fmt: skip
+    else:
+        say("  hardware stage: off (--no-hardware-stage): the methods' own commands")
     if "exact" not in methods:
         say(f"  exact: not available (Avoider.METHODS = {Avoider.METHODS}); skipped")
 
@@ -595,7 +724,7 @@ def _cmd_evaluate(args) -> int:
             print(f"  {done}/{total} scenarios", flush=True)
 
     res = evaluate(args.scenarios, args.seed, workers, args.scheduler, args.out,
-                   n_samples=args.samples, progress=progress)  # fmt: skip
+                   n_samples=args.samples, progress=progress, hardware_stage=stage)  # fmt: skip
     from . import _evaluation_io as io
 
     say(io.markdown_summary(res.summary))

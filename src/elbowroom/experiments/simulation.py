@@ -357,7 +357,8 @@ def run(
 
     ``hardware_stage`` is the avoider's (default True: the executed, limit-obeying
     command; False: the method's command as it is). ``meta`` records it and, as sample
-    indices, the steps flagged ``"accel_limited"`` and ``"hardware_fallback"``.
+    indices, the steps flagged ``"accel_limited"``, ``"accel_demanded"`` and
+    ``"hardware_fallback"``.
 
     With ``preview=True`` each step also gets the task's next poses over the avoider's
     preview horizon (``Avoider.step(..., preview=...)``; the exact method uses them
@@ -387,7 +388,7 @@ def run(
         **avoider_options,
     )  # fmt: skip
     n = scenario.n_steps
-    hw_flags: dict[str, list] = {"accel_limited": [], "hardware_fallback": []}
+    hw_flags: dict[str, list] = {"accel_limited": [], "accel_demanded": [], "hardware_fallback": []}
     cols: dict[str, list] = {k: [] for k in (
         "q", "alpha_c", "alpha_f", "d_mc", "imminent", "solid", "p_c", "p_col", "status",
         "feasible")}  # fmt: skip
