@@ -35,6 +35,11 @@ BOUND_ROUNDING = 1e-12
 FD_STEP = 1e-4
 N_SCENARIOS, N_SAMPLES, SEED = 3, 30, 11
 POLES = (0.5, 5.0)
+#: Relative rounding of the hand-made records' finite differences (q up to ~30 rad, its
+#: third difference ~0.1 rad: rounding ~1e-14 of it).
+FD_ROUNDING = 1e-9
+#: Methods the hardware stage runs (the others are bounds on arm-angle paths).
+STAGED = ("none", "paper", "exact")
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +64,7 @@ def _sample_arrays(res):
         col = [r[k] for r in rows]
         if k == "method":
             out[k] = np.asarray(col)
-        elif k in ("infeasible", "within_limits"):
+        elif k in ("infeasible", "within_limits", "accel_demanded"):
             out[k] = np.asarray([c == "True" for c in col])
         else:
             out[k] = np.asarray(col, dtype=float)
@@ -202,13 +207,70 @@ def test_run_method_rejects_unknown_and_unavailable(monkeypatch):
 
 def test_metrics_of_the_no_avoidance_baseline():
     sc = random_scenario(2, n_samples=20)
-    res = ev.run_method(sc, "none")
+    res = ev.run_method(sc, "none", hardware_stage=False)
     m = ev.metrics(sc, res)
     assert m["peak_dalpha_rad_s"] == 0.0 and m["peak_d2alpha_rad_s2"] == 0.0
     assert m["infeasible"] is None and m["above_oracle"] is None and m["nan_count"] == 0
     assert m["max_tracking_m"] <= TRACKING_TOL
     assert m["peak_joint_speed_fraction"] <= TASK_SPEED_SHARE
     assert m["share_negative"] == np.mean(res.margin < 0)
+    assert m["hardware_stage"] is False and m["accel_demanded"] is None
+    # Through the stage (the default): the executed commands, at rest at the start.
+    staged = ev.run_method(sc, "none")
+    ms = ev.metrics(sc, staged)
+    assert ms["hardware_stage"] is True and ms["infeasible"] is None
+    assert ms["accel_demanded"] == 0  # the preferred angle's path is within the limits here
+    assert ms["samples_above_acceleration"] == ms["samples_above_jerk"] == 0
+    assert np.array_equal(staged.alpha, res.alpha)  # alpha = preferred either way
+    assert np.all(np.abs(staged.q[0] - res.q[0]) <= TRACKING_TOL)  # starts at the first IK
+
+
+def _cubic_record(sc, k):
+    """Joint 1 on q = c t^3 with c = k max_jerk / 6: its jerk is k times the limit."""
+    n = sc.n_steps
+    t = np.arange(n) * sc.dt
+    q = np.zeros((n, 7))
+    q[:, 0] = k * sc.robot.max_jerk[0] / 6.0 * t**3
+    z = np.zeros(n)
+    return oracles.MethodResult("hand", z, q, z + 1.0, None, z, z)
+
+
+@pytest.mark.parametrize("k", [0.1, 2.0])
+def test_acceleration_and_jerk_fractions_of_a_hand_made_record(k):
+    """q = c t^3: third difference 6 c dt^3 (jerk k of the limit from sample 3), second
+    difference 6 c dt^3 (n - 1) (acceleration k j dt (n - 1) / a from sample 2)."""
+    sc = random_scenario(2, n_samples=12)
+    res = _cubic_record(sc, k)
+    a, j, dt = sc.robot.max_acceleration[0], sc.robot.max_jerk[0], sc.dt
+    n = np.arange(sc.n_steps)
+    want_acc = np.where(n >= 2, k * j * dt * (n - 1) / a, 0.0)
+    want_jerk = np.where(n >= 3, k, 0.0)
+    assert np.min(np.abs(want_acc - 1.0)) > 1e-3  # no sample at the threshold
+    acc, jerk = ev.limit_fractions(sc, res.q)
+    np.testing.assert_allclose(acc, want_acc, rtol=FD_ROUNDING, atol=FD_ROUNDING)
+    np.testing.assert_allclose(jerk, want_jerk, rtol=FD_ROUNDING, atol=FD_ROUNDING)
+    m = ev.metrics(sc, res)
+    assert m["peak_joint_acceleration_fraction"] == pytest.approx(want_acc.max(), rel=FD_ROUNDING)
+    assert m["peak_joint_jerk_fraction"] == pytest.approx(k, rel=FD_ROUNDING)
+    assert m["samples_above_acceleration"] == int(np.count_nonzero(want_acc > 1.0))
+    assert m["samples_above_jerk"] == (sc.n_steps - 3 if k > 1.0 else 0)
+    assert m["accel_demanded"] is None and m["hardware_stage"] is False
+    # the peaks are limit_excess's (the stage's own check), the per-sample maxima agree
+    assert m["peak_joint_acceleration_fraction"] == acc.max()
+    assert m["peak_joint_jerk_fraction"] == jerk.max()
+
+
+def test_fractions_of_a_record_too_short_for_a_jerk():
+    """3 samples (evaluate's minimum): one acceleration, no jerk (limit_excess needs 4)."""
+    sc = random_scenario(2, n_samples=3)
+    res = _cubic_record(sc, 2.0)
+    acc, jerk = ev.limit_fractions(sc, res.q)
+    a, j, dt = sc.robot.max_acceleration[0], sc.robot.max_jerk[0], sc.dt
+    np.testing.assert_allclose(acc, [0.0, 0.0, 2.0 * j * dt / a], rtol=FD_ROUNDING)
+    assert np.array_equal(jerk, np.zeros(3))
+    m = ev.metrics(sc, res)
+    assert m["peak_joint_acceleration_fraction"] == acc.max() and m["peak_joint_jerk_fraction"] == 0
+    assert m["samples_above_acceleration"] == 1 and m["samples_above_jerk"] == 0
 
 
 # --------------------------------------------------------------------------- evaluate
@@ -234,15 +296,29 @@ def test_outputs_exist_and_are_consistent(local):
         assert by[m]["share_negative"] == pytest.approx(np.mean(s["margin_m"][sel] < 0), abs=0)
         assert by[m]["min_margin_m"] == s["margin_m"][sel].min()
         assert by[m]["max_tracking_m"] == s["tracking_m"][sel].max()
-        if m != "exact":  # exact runs through run(), with the hardware stage (its lag)
+        if m not in STAGED:  # the staged methods' executed commands lag (start from rest)
             assert by[m]["max_tracking_m"] <= TRACKING_TOL
         assert by[m]["nan_count"] == 0
+        # the summary's acceleration and jerk columns are the per-sample columns'
+        acc, jerk = s["joint_acceleration_fraction"][sel], s["joint_jerk_fraction"][sel]
+        assert by[m]["peak_joint_acceleration_fraction"] == acc.max()
+        assert by[m]["peak_joint_jerk_fraction"] == jerk.max()
+        assert by[m]["samples_above_acceleration"] == np.count_nonzero(acc > 1 + ev.LIMIT_TOL)
+        assert by[m]["samples_above_jerk"] == np.count_nonzero(jerk > 1 + ev.LIMIT_TOL)
+        assert by[m]["hardware_stage"] is (m in STAGED)
+        assert by[m]["off_pose"] == np.count_nonzero(s["tracking_m"][sel] > ev.TARGET_TRACKING)
+        if m in STAGED:
+            assert by[m]["accel_demanded"] == np.count_nonzero(s["accel_demanded"][sel])
+        else:
+            assert by[m]["accel_demanded"] is None and not s["accel_demanded"][sel].any()
     assert np.all(np.isfinite(s["margin_m"])) and np.all(np.isfinite(s["alpha_rad"]))
 
 
 def test_oracle_bounds_every_method_per_sample(local):
     s = _sample_arrays(local)
-    inside = s["within_limits"]
+    # The oracle bounds postures on the pose; the stage's executed commands lag it where it
+    # limits them (its start from rest): off the pose, a margin above the bound is no error.
+    inside = s["within_limits"] & (s["tracking_m"] <= ev.TARGET_TRACKING)
     above = inside & (s["margin_m"] > s["oracle_margin_m"] + s["bound_tol_m"] + BOUND_ROUNDING)
     assert not above.any()
     assert all(row["above_oracle"] == 0 for row in local.summary)
@@ -252,7 +328,13 @@ def test_oracle_bounds_every_method_per_sample(local):
 
 def test_summary_markdown_and_targets(local):
     md = (local.out_dir / "summary.md").read_text()
-    assert "## Per method" in md and "## Targets (issue 4)" in md
+    assert "## Per method" in md and "## Targets (issues 4 and 14)" in md
+    assert "none, paper, exact ran through the hardware stage" in md
+    assert "hindsight and oracle are bounds on arm-angle paths" in md
+    labels = ("peak joint accel / limit", "peak joint jerk / limit", "hardware stage",
+              "samples above accel limit", "samples above jerk limit")  # fmt: skip
+    for label in labels:
+        assert f"| {label} " in md, label
     assert "Parquet (pyarrow)" in md or "CSV (pyarrow not installed)" in md
     for m in local.methods:
         assert f"| {m} |" in md
@@ -266,6 +348,60 @@ def test_summary_markdown_and_targets(local):
     assert nan["passed"] is True and nan["value"] == 0
     (above,) = [t for n, t in by_name.items() if n.startswith("samples above the oracle")]
     assert above["passed"] is True and above["value"] == 0
+
+
+def test_stage_on_no_staged_method_exceeds_the_acceleration_or_jerk_limits(local):
+    """Issue 14's target on the tiny run: zero samples above the joint acceleration and
+    jerk limits for every method through the hardware stage (the default)."""
+    assert local.hardware_stage is True
+    by = {row["method"]: row for row in local.summary}
+    for m in STAGED:
+        assert by[m]["samples_above_acceleration"] == 0, m
+        assert by[m]["samples_above_jerk"] == 0, m
+        assert by[m]["peak_joint_acceleration_fraction"] <= 1.0 + ev.LIMIT_TOL, m
+        assert by[m]["peak_joint_jerk_fraction"] <= 1.0 + ev.LIMIT_TOL, m
+    rows = [t for t in local.targets if "samples above the joint" in t["target"]]
+    assert len(rows) == 2 * len(STAGED)
+    assert all(t["passed"] is True and t["required"] == "== 0" for t in rows)
+    (track,) = [t for t in local.targets if "tracking" in t["target"]]
+    assert track["passed"] is None and "executed" in track["target"]  # the stage's lag
+    timing = json.loads((local.out_dir / "timing.json").read_text())
+    assert timing["hardware_stage"] is True
+
+
+def test_no_hardware_stage_gives_the_methods_own_commands(tmp_path):
+    res = ev.evaluate(1, 4, out_dir=tmp_path, n_samples=12, methods=STAGED, poles=(),
+                      plots=False, hardware_stage=False)  # fmt: skip
+    assert res.hardware_stage is False
+    for row in res.summary:
+        assert row["hardware_stage"] is False and row["accel_demanded"] is None
+        assert row["max_tracking_m"] <= TRACKING_TOL  # the IK's commands, no lag
+    limit_rows = [t for t in res.targets if "samples above the joint" in t["target"]]
+    assert len(limit_rows) == 2 * len(STAGED)
+    assert all(t["passed"] is None and "no hardware stage" in t["target"] for t in limit_rows)
+    assert "ran without the hardware stage (--no-hardware-stage)" in (
+        tmp_path / "summary.md").read_text()  # fmt: skip
+    sc = random_scenario(np.random.SeedSequence(4).spawn(1)[0], n_samples=12)
+    from elbowroom.experiments.simulation import run, run_batch
+
+    # today's fast paths without the stage; run(...) through it
+    assert np.array_equal(ev.run_method(sc, "paper", hardware_stage=False).q, run_batch(sc).q)
+    assert np.array_equal(ev.run_method(sc, "paper").q, run(sc, "paper").q)
+    assert np.array_equal(ev.run_method(sc, "none").q, run(sc, "none").q)
+    off = ev.run_method(sc, "exact", hardware_stage=False)
+    assert np.array_equal(off.q, run(sc, "exact", preview=True, hardware_stage=False).q)
+    assert np.array_equal(ev.run_method(sc, "exact").q, run(sc, "exact", preview=True).q)
+
+
+def test_markdown_summary_of_a_summary_without_the_new_columns():
+    """A summary row written before issue 14 (no acceleration columns): n/a there."""
+    new = ("peak_joint_acceleration_fraction", "peak_joint_jerk_fraction",
+           "samples_above_acceleration", "samples_above_jerk", "accel_demanded", "off_pose",
+           "hardware_stage")  # fmt: skip
+    old = {k: 0 for k in io._LABELS if k not in new}
+    old["method"] = "exact"
+    line = io.markdown_summary([old]).splitlines()[2]
+    assert line.endswith("| 0 | " + " | ".join(["n/a"] * 7) + " |")
 
 
 def test_same_seed_same_table_with_a_process_pool(local, tmp_path):
@@ -344,6 +480,7 @@ def test_without_exact_the_summary_says_so(monkeypatch, tmp_path):
         ({"n_scenarios": 1, "dt": -1.0}, "dt: expected a positive finite number, got -1.0"),
         ({"n_scenarios": 1, "methods": ("magic",)}, "methods: expected some of"),
         ({"n_scenarios": 1, "poles": (0.0,)}, "poles: expected positive finite numbers"),
+        ({"n_scenarios": 1, "hardware_stage": "no"}, "hardware_stage: expected True or False"),
     ],
 )
 def test_evaluate_rejects_bad_arguments(kwargs, match, tmp_path):
@@ -381,3 +518,13 @@ def test_register_adds_the_parser():
     args = parser.parse_args(["evaluate", "--scheduler", "tcp://h:8786", "--seed", "0"])
     assert args.func is ev._cmd_evaluate and args.scheduler == "tcp://h:8786"
     assert args.scenarios == 50 and args.workers is None and args.seed == 0
+    assert args.hardware_stage is True
+    assert parser.parse_args(["evaluate", "--no-hardware-stage"]).hardware_stage is False
+
+
+def test_cli_evaluate_without_the_hardware_stage(tmp_path, capsys):
+    code = cli_main(["evaluate", "--scenarios", "1", "--samples", "10", "--seed", "2",
+                     "--workers", "1", "--out", str(tmp_path), "--no-hardware-stage"])  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 0 and "hardware stage: off (--no-hardware-stage)" in text
+    assert json.loads((tmp_path / "timing.json").read_text())["hardware_stage"] is False

@@ -167,6 +167,7 @@ def summarize(results: list[dict], methods) -> list[dict]:
             "nan_count": int(sum(row["nan_count"] for row in rows)),
             "outside_limits": int(sum(row["outside_limits"] for row in rows)),
             "above_oracle": None if None in above else int(sum(above)),
+            "off_pose": int(sum(row["off_pose"] for row in rows)),
             "hardware_stage": all(row.get("hardware_stage", False) for row in rows),
             "peak_joint_acceleration_fraction": max(row["peak_joint_acceleration_fraction"]
                                                     for row in rows),
@@ -255,7 +256,8 @@ def targets(results: list[dict], summary: list[dict], methods) -> list[dict]:
     out.append(_target("exact 'infeasible' where the oracle finds a feasible angle", alarms,
                        "(informational)", None))  # fmt: skip
     v = sum(row["above_oracle"] or 0 for row in summary)
-    out.append(_target("samples above the oracle bound, all methods", v, "== 0", v == 0))
+    out.append(_target("samples above the oracle bound, all methods (on the pose)", v, "== 0",
+                       v == 0))  # fmt: skip
     if "hindsight" in by:
         # What the joint speed limits allow at all (informational): hindsight is the
         # best speed-admissible path knowing the future (elbowroom.experiments.oracles).
@@ -305,6 +307,7 @@ _LABELS = {
     "samples_above_acceleration": "samples above accel limit",
     "samples_above_jerk": "samples above jerk limit",
     "accel_demanded": "accel demanded by task",
+    "off_pose": "off the pose",
     "hardware_stage": "hardware stage",
 }  # fmt: skip
 

@@ -248,7 +248,10 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
     """Headline numbers of one method on one scenario (JSON-serializable).
 
     ``bound`` is the oracle's result, for ``above_oracle``: samples within the
-    joint limits whose margin exceeds the oracle's by more than its ``bound_tol``.
+    joint limits and on the pose (``off_pose``: samples whose flange is more than
+    :data:`TARGET_TRACKING` from the target, where the hardware stage lags, e.g. its
+    start from rest; the oracle bounds postures on the pose only) whose margin exceeds
+    the oracle's by more than its ``bound_tol``.
     ``peak_joint_acceleration_fraction`` and ``peak_joint_jerk_fraction``:
     :func:`~elbowroom.control.hardware.limit_excess` (0 below 4 samples);
     ``samples_above_acceleration`` / ``samples_above_jerk``: samples whose
@@ -264,6 +267,7 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
     else:  # limit_excess needs 4 samples; the jerk is not defined, the acceleration maybe
         peak_acc, peak_jerk = float(acc.max()), 0.0
     demanded = res.meta.get("accel_demanded")
+    on_pose = res.tracking_position <= TARGET_TRACKING
     da = _wrapped_diff(res.alpha) / dt
     dda = np.diff(da) / dt
     finite = np.isfinite(res.margin)
@@ -283,6 +287,7 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
         "nan_count": nan,
         "outside_limits": int(np.count_nonzero(~inside)),
         "above_oracle": None,
+        "off_pose": int(np.count_nonzero(~on_pose)),
         "hardware_stage": bool(res.meta.get("hardware_stage", False)),
         "peak_joint_acceleration_fraction": peak_acc,
         "peak_joint_jerk_fraction": peak_jerk,
@@ -291,7 +296,7 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
         "accel_demanded": None if demanded is None else int(np.count_nonzero(demanded)),
     }
     if bound is not None:
-        above = inside & (res.margin > bound.margin + bound.bound_tol)
+        above = inside & on_pose & (res.margin > bound.margin + bound.bound_tol)
         out["above_oracle"] = int(np.count_nonzero(above))
     return out
 
