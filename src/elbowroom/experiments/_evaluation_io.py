@@ -13,9 +13,10 @@ oracle's margin at that sample and the grid tolerance of its bound);
 first-order difference to the previous sample); ``joint_acceleration_fraction`` and
 ``joint_jerk_fraction`` (largest joint acceleration and jerk over their limits, second
 and third backward differences, 0 where undefined:
-:func:`elbowroom.experiments.evaluate.limit_fractions`); ``accel_demanded`` (the stage
-flagged that the task's path alone demands more at every arm angle near the request;
-always False without the stage); ``tracking_m``. ``scenarios``:
+:func:`elbowroom.experiments.evaluate.limit_fractions`); ``accel_demanded`` (the
+acceleration guard found no arm angle near the request within the limits: the pose's own
+motion, or the stage's lag, asks for more; always False without the stage);
+``tracking_m``. ``scenarios``:
 :func:`elbowroom.experiments.evaluate.metrics` per scenario and method, with the scenario's
 task kind, arm count, pole and hand-speed bound. ``poles``: the paper method's
 metrics per scenario and sweep pole. ``scenarios.json``: every drawn parameter.
@@ -188,8 +189,8 @@ def _target(name, value, target, passed) -> dict:
 
 def _limit_targets(summary: list[dict]) -> list[dict]:
     """Issue 14: no sample above the joint acceleration and jerk limits, for every method
-    run through the hardware stage; the samples the task's path alone demands more
-    (``accel_demanded``) counted. Informational for methods run without the stage."""
+    run through the hardware stage; the samples flagged ``accel_demanded`` counted.
+    Informational for methods run without the stage."""
     out = []
     for row in summary:
         m = row["method"]
@@ -204,9 +205,11 @@ def _limit_targets(summary: list[dict]) -> list[dict]:
                                "== 0" if staged else "(informational)",
                                (v == 0) if staged else None))  # fmt: skip
         if row["accel_demanded"] is not None:
-            out.append(_target(f"  {m} samples where the task's path alone demands more"
-                               " (accel_demanded)", row["accel_demanded"], "(informational)",
-                               None))  # fmt: skip
+            # The guard's flag: no arm angle near the request is within the limits (the
+            # pose's own motion or the stage's lag asks for more; Avoider's docs).
+            out.append(_target(f"  {m} samples flagged accel_demanded (no arm angle near the"
+                               " request within the limits)", row["accel_demanded"],
+                               "(informational)", None))  # fmt: skip
     return out
 
 
@@ -306,7 +309,7 @@ _LABELS = {
     "peak_joint_jerk_fraction": "peak joint jerk / limit",
     "samples_above_acceleration": "samples above accel limit",
     "samples_above_jerk": "samples above jerk limit",
-    "accel_demanded": "accel demanded by task",
+    "accel_demanded": "flagged accel_demanded",
     "off_pose": "off the pose",
     "hardware_stage": "hardware stage",
 }  # fmt: skip

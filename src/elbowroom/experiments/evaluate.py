@@ -1,6 +1,6 @@
 r"""Evaluation over many randomized scenarios: none, paper, exact, hindsight, oracle.
 
-Size: about 650 lines: the methods, the metrics, the per-scenario task, the local and
+Size: about 790 lines: the methods, the metrics, the per-scenario task, the local and
 Dask runners and the CLI of the evaluation; the I/O is in ``_evaluation_io``.
 
 :func:`evaluate` draws ``n_scenarios`` scenarios
@@ -14,11 +14,14 @@ Methods
 -------
 ``none``, ``paper`` and ``exact`` run through the hardware stage by default
 (``hardware_stage=True``, :class:`~elbowroom.control.avoider.Avoider`'s default: the
-acceleration guard and the jerk-limited Ruckig stage): their joints and margins are the
-*executed* commands', within the joint speed, acceleration and jerk limits, and the stage
-starts at rest at the first command while the task's path already moves (it catches up
-over the first samples: a tracking error there). ``hardware_stage=False``
-(``--no-hardware-stage``) gives the methods' own commands, as before issue 14.
+acceleration guard and the jerk-limited Ruckig stage): their joints and margins are
+those of the *executed* commands, within the joint speed, acceleration and jerk limits.
+The executed command lags the target pose where the stage limits it: it starts at rest at
+the first command while the task's path already moves, and it follows within the limits
+where the guard flags ``accel_demanded``. ``off_pose`` counts those samples; they are not
+judged against the oracle's bound, which bounds postures on the pose.
+``hardware_stage=False`` (``--no-hardware-stage``) gives the methods' own commands, as
+before issue 14.
 
 ``none``
     :math:`\alpha` = preferred (0) at every sample: ``run(scenario, "none")``
@@ -56,10 +59,12 @@ commanded arm angle, wrapped), largest tracking error, samples flagged infeasibl
 non-finite values, samples outside the joint limits, samples above the oracle
 bound, and (issue 14) peak joint acceleration and jerk as fractions of
 ``robot.max_acceleration`` / ``robot.max_jerk`` with the samples above each limit
-(:func:`limit_fractions`) and the samples the stage flagged ``accel_demanded`` (the
-task's path alone demands more than the limits at every arm angle near the request: the
-stage then follows within the limits, off the pose). The paper's method is also run over
-:data:`SWEEP_POLES` on every scenario (clearance vs smoothness; the filter's own commands,
+(:func:`limit_fractions`), the samples the acceleration guard flagged
+``accel_demanded`` (no arm angle near the request is within the limits: the pose's own
+motion, or the stage's lag, asks for more; the stage then follows within the limits, off
+the pose) and the samples off the pose (the executed command lags the target). The
+paper's method is also run over :data:`SWEEP_POLES` on every scenario (clearance vs
+smoothness; the filter's own commands,
 :func:`~elbowroom.experiments.simulation.run_batch`, in both modes).
 
 Parallel runs
