@@ -140,9 +140,9 @@ MAX_WORKERS = 256
 #: A sample counts as above a joint acceleration or jerk limit when its finite-difference
 #: fraction exceeds 1 by more than this (relative): the stage's Ruckig trajectories hold
 #: their limits to 1e-12 absolute (its README), and rounding of q (~1e-16 rad) divided by
-#: dt^2 or dt^3 at 50 ms stays below 1e-11 of the iiwa's limits; measured, the exact
-#: method through the stage peaks at 1 + 4e-16 of the acceleration limit (scenario 0 of
-#: seed 0). hardware.LIMIT_RTOL is the same allowance for the stage's own checks.
+#: dt^2 or dt^3 at 50 ms stays below 1e-11 of the iiwa's limits; measured, paper and exact
+#: through the stage peak at 1 + 1.1e-14 of the acceleration limits (30 scenarios of seed
+#: 0). hardware.LIMIT_RTOL is the same allowance for the stage's own checks.
 LIMIT_TOL = 1e-9
 
 
