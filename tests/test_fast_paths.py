@@ -315,3 +315,25 @@ def test_accel_guard_plain_excess_is_numpys_excess():
     bad = (box[0].copy(), box[1])
     bad[0][1] = np.nan
     assert guard._plain_excess(bad) is None  # a non-finite box: the numpy path
+
+
+def test_accel_guard_plain_box_is_numpys_box():
+    """The guard's plain-float box against its numpy box on random command histories
+    (with and without the jerk term, boxes that meet and that do not), and None for a
+    history with a NaN."""
+    from elbowroom import Robot
+    from elbowroom.control.accel_guard import AccelGuard
+
+    robot = Robot.iiwa7()
+    rng = np.random.default_rng(5)
+    for trial in range(500):
+        guard = AccelGuard(robot, 0.01, 2)
+        for _ in range(2 + trial % 2):
+            guard.push(rng.uniform(-1, 1, 7) * rng.choice([1e-3, 1e-2, 0.1]))
+        lo, hi = guard.box()
+        lo_l, hi_l = guard._box_lists()
+        assert lo_l == lo.tolist() and hi_l == hi.tolist()
+    guard.push(np.full(7, np.nan))
+    assert guard._box_lists() is None
+    guard.push(None)
+    assert guard._box_lists() is None and not guard.active

@@ -100,15 +100,19 @@ class AccelGuard:
         self.last3_q: np.ndarray | None = None
         self.last_q: np.ndarray | None = None
         self.last2_q: np.ndarray | None = None
+        self._lists: tuple = (None, None, None)  # the last three commands as lists
+        self._h_spd_l, self._h_jerk_l = self._h_spd.tolist(), self._h_jerk.tolist()
 
     def push(self, q) -> None:
         """Record the command ``q`` (7,) sent to the stage (None: forget the history)."""
         if q is None:
             self.last_q = self.last2_q = self.last3_q = None
+            self._lists = (None, None, None)
             return
         self.last3_q = self.last2_q
         self.last2_q = self.last_q
         self.last_q = np.array(q, dtype=float)
+        self._lists = (self.last_q.tolist(), *self._lists[:2])
 
     @property
     def active(self) -> bool:
@@ -128,6 +132,41 @@ class AccelGuard:
             lo, hi = np.where(meet, lo_j, lo), np.where(meet, hi_j, hi)
         return lo, hi
 
+    def _box_lists(self):
+        """:meth:`box` in plain floats, the same IEEE operations joint by joint, as two
+        lists; None where the history is not finite (then :meth:`box` decides)."""
+        l1, l2, l3 = self._lists
+        if l1 is None or l2 is None:
+            return None
+        lo_l, hi_l = [], []
+        jerk = l3 is not None
+        for j in range(7):
+            a, b = l1[j], l2[j]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                return None  # numpy's NaN propagation: the arrays decide
+            c = 2.0 * a - b
+            ha, hs = self._h_acc_l[j], self._h_spd_l[j]
+            x, y = c - ha, a - hs
+            lo = x if x >= y else y
+            x, y = c + ha, a + hs
+            hi = x if x <= y else y
+            if jerk:
+                if not math.isfinite(l3[j]):
+                    return None
+                cj = 3.0 * (a - b) + l3[j]
+                hj = self._h_jerk_l[j]
+                x = cj - hj
+                lj = lo if lo >= x else x
+                x = cj + hj
+                uj = hi if hi <= x else x
+                if lj <= uj:  # where they do not meet, the acceleration box rules
+                    lo, hi = lj, uj
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                return None
+            lo_l.append(lo)
+            hi_l.append(hi)
+        return lo_l, hi_l
+
     def excess(self, q, box=None) -> float:
         """How far ``q`` (7,) lies outside the box, in units of the acceleration
         half-width (<= 0: inside). ``q`` is first clipped into the joint limits, as the
@@ -145,6 +184,11 @@ class AccelGuard:
         lo_l, hi_l = lo.tolist(), hi.tolist()
         if not all(math.isfinite(v) for v in lo_l + hi_l):
             return None
+        return self._excess_fn(lo_l, hi_l, box)
+
+    def _excess_fn(self, lo_l, hi_l, box):
+        """The plain-float excess against the box ``(lo_l, hi_l)`` (finite lists; ``box``
+        the same as arrays, or None to build them for a NaN joint)."""
         rows = list(zip(self._lower, self._upper, lo_l, hi_l, self._h_acc_l, strict=True))
 
         def excess(q) -> float:
@@ -152,7 +196,8 @@ class AccelGuard:
             for x, (ql, qu, bl, bh, h) in zip(q.tolist(), rows, strict=True):
                 if not ql <= x <= qu:
                     if x != x:  # NaN: numpy's propagation rules
-                        return self.excess(q, box)
+                        arrays = box if box is not None else (np.array(lo_l), np.array(hi_l))
+                        return self.excess(q, arrays)
                     x = ql if x < ql else qu
                 a, b = bl - x, x - bh
                 e = (a if a >= b else b) / h
@@ -196,10 +241,16 @@ class AccelGuard:
         (alpha, q, status, limited, within)
             ``within``: the returned joints lie in the box.
         """
-        box = self.box()
-        excess = self._plain_excess(box) or (lambda qq: self.excess(qq, box))
+        plain = self._box_lists()
+        if plain is None:
+            box = self.box()
+            excess = self._plain_excess(box) or (lambda qq: self.excess(qq, box))
+        else:
+            excess = self._excess_fn(*plain, None)
         if excess(np.asarray(q, dtype=float)) <= 0.0:
             return alpha_f, q, status, False, True
+        if plain is not None:
+            box = (np.array(plain[0]), np.array(plain[1]))
         geom, cfg = self.robot.geometry, self.config
         if self._fastik is not None:  # the compiled core: the same bits, a third the cost
             flange = np.array(rows, dtype=np.float64)
