@@ -306,7 +306,8 @@ def test_outputs_exist_and_are_consistent(local):
         assert by[m]["samples_above_acceleration"] == np.count_nonzero(acc > 1 + ev.LIMIT_TOL)
         assert by[m]["samples_above_jerk"] == np.count_nonzero(jerk > 1 + ev.LIMIT_TOL)
         assert by[m]["hardware_stage"] is (m in STAGED)
-        assert by[m]["off_pose"] == np.count_nonzero(s["tracking_m"][sel] > ev.TARGET_TRACKING)
+        on = ev.on_the_pose(s["tracking_m"][sel], s["tracking_rad"][sel])
+        assert by[m]["off_pose"] == np.count_nonzero(~on)
         if m in STAGED:
             assert by[m]["accel_demanded"] == np.count_nonzero(s["accel_demanded"][sel])
         else:
@@ -318,7 +319,7 @@ def test_oracle_bounds_every_method_per_sample(local):
     s = _sample_arrays(local)
     # The oracle bounds postures on the pose; the stage's executed commands lag it where it
     # limits them (its start from rest): off the pose, a margin above the bound is no error.
-    inside = s["within_limits"] & (s["tracking_m"] <= ev.TARGET_TRACKING)
+    inside = s["within_limits"] & ev.on_the_pose(s["tracking_m"], s["tracking_rad"])
     above = inside & (s["margin_m"] > s["oracle_margin_m"] + s["bound_tol_m"] + BOUND_ROUNDING)
     assert not above.any()
     assert all(row["above_oracle"] == 0 for row in local.summary)
@@ -528,3 +529,11 @@ def test_cli_evaluate_without_the_hardware_stage(tmp_path, capsys):
     text = capsys.readouterr().out
     assert code == 0 and "hardware stage: off (--no-hardware-stage)" in text
     assert json.loads((tmp_path / "timing.json").read_text())["hardware_stage"] is False
+
+
+def test_on_the_pose_needs_position_and_rotation():
+    """A flange at the target's position but turned (the stage's lag can do that) is off
+    the pose: the oracle's bound does not hold there."""
+    pos = np.array([0.0, 1e-16, 2e-9, 0.0])
+    rot = np.array([0.0, 0.157, 0.0, 5e-10])
+    assert ev.on_the_pose(pos, rot).tolist() == [True, False, False, True]

@@ -16,7 +16,8 @@ and third backward differences, 0 where undefined:
 :func:`elbowroom.experiments.evaluate.limit_fractions`); ``accel_demanded`` (the
 acceleration guard found no arm angle near the request within the limits: the pose's own
 motion, or the stage's lag, asks for more; always False without the stage);
-``tracking_m``. ``scenarios``:
+``tracking_m`` and ``tracking_rad`` (the executed flange's position and rotation error
+against the target). ``scenarios``:
 :func:`elbowroom.experiments.evaluate.metrics` per scenario and method, with the scenario's
 task kind, arm count, pole and hand-speed bound. ``poles``: the paper method's
 metrics per scenario and sweep pole. ``scenarios.json``: every drawn parameter.
@@ -38,7 +39,7 @@ SPEED_TOL = 1e-9
 SAMPLE_COLUMNS = (
     "scenario", "method", "sample", "t_s", "alpha_rad", "margin_m", "oracle_margin_m",
     "bound_tol_m", "infeasible", "within_limits", "joint_speed_fraction", "tracking_m",
-    "joint_acceleration_fraction", "joint_jerk_fraction", "accel_demanded",
+    "tracking_rad", "joint_acceleration_fraction", "joint_jerk_fraction", "accel_demanded",
 )  # fmt: skip
 #: Methods that run through the hardware stage when it is on (the others are bounds).
 STAGED_METHODS = ("none", "paper", "exact")
@@ -73,6 +74,7 @@ def _sample_columns(results: list[dict], methods) -> dict[str, np.ndarray]:
             cols["within_limits"].append(s["within_limits"])
             cols["joint_speed_fraction"].append(s["joint_speed_fraction"])
             cols["tracking_m"].append(s["tracking_m"])
+            cols["tracking_rad"].append(s["tracking_rad"])
             cols["joint_acceleration_fraction"].append(s["joint_acceleration_fraction"])
             cols["joint_jerk_fraction"].append(s["joint_jerk_fraction"])
             cols["accel_demanded"].append(s["accel_demanded"])

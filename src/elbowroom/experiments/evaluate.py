@@ -128,6 +128,10 @@ SWEEP_POLES = (0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 TARGET_ORACLE_MARGIN = 0.05
 TARGET_EXACT_MARGIN = -1e-3
 TARGET_TRACKING = 1e-9
+#: A sample is on the pose where its flange is within TARGET_TRACKING (m) and
+#: TARGET_ROTATION (rad) of the target: the stage's lag may keep the position and turn
+#: the flange (scenario 122 of seed 0, paper: 0.157 rad at 1e-16 m).
+TARGET_ROTATION = 1e-9
 DEFAULT_OUT = Path("out") / "evaluate"
 #: Most samples per scenario: the oracles hold grids of samples x ORACLE_GRID (720) arm
 #: angles, 115 MB per float array at 20,000 samples, several arrays per worker (1e8
@@ -249,6 +253,14 @@ def limit_fractions(scenario: Scenario, q: np.ndarray) -> tuple[np.ndarray, np.n
     return acc, jerk
 
 
+def on_the_pose(tracking_m, tracking_rad) -> np.ndarray:
+    """Samples whose executed flange is on the target pose (bool, same shape): within
+    :data:`TARGET_TRACKING` m and :data:`TARGET_ROTATION` rad of it."""
+    return (np.asarray(tracking_m) <= TARGET_TRACKING) & (
+        np.asarray(tracking_rad) <= TARGET_ROTATION
+    )
+
+
 def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = None) -> dict:
     """Headline numbers of one method on one scenario (JSON-serializable).
 
@@ -272,7 +284,7 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
     else:  # limit_excess needs 4 samples; the jerk is not defined, the acceleration maybe
         peak_acc, peak_jerk = float(acc.max()), 0.0
     demanded = res.meta.get("accel_demanded")
-    on_pose = res.tracking_position <= TARGET_TRACKING
+    on_pose = on_the_pose(res.tracking_position, res.tracking_rotation)
     da = _wrapped_diff(res.alpha) / dt
     dda = np.diff(da) / dt
     finite = np.isfinite(res.margin)
@@ -369,6 +381,7 @@ def _scenario_task(spec: dict) -> dict:
             "accel_demanded": np.zeros(sc.n_steps, bool)
             if r.meta.get("accel_demanded") is None else r.meta["accel_demanded"],
             "tracking_m": r.tracking_position,
+            "tracking_rad": r.tracking_rotation,
         }
         for m, r in results.items()
     }  # fmt: skip
