@@ -133,7 +133,7 @@ def _fk_batch(ctx: Context) -> Bench:
     return Bench(robot.fk, [(q,)], n, warmup=2, note=f"{n} joint vectors per call")
 
 
-def _avoider_case(ctx: Context, method: str) -> Bench:
+def _avoider_case(ctx: Context, method: str, hardware_stage: bool = True) -> Bench:
     from elbowroom.control.avoider import Avoider
     from elbowroom.experiments.scenarios import paper_experiment
 
@@ -141,12 +141,14 @@ def _avoider_case(ctx: Context, method: str) -> Bench:
     if method not in getattr(Avoider, "METHODS", ()):
         raise Skip(f"Avoider has no method {method!r} yet")
     av = Avoider(
-        sc.robot, sc.dt, sc.pole, sc.safety, method, preferred=sc.preferred, config=sc.config
-    )
+        sc.robot, sc.dt, sc.pole, sc.safety, method, preferred=sc.preferred, config=sc.config,
+        hardware_stage=hardware_stage,
+    )  # fmt: skip
     n = sc.n_steps
     args = [(sc.poses[i], sc.obstacles[i]) for i in range(n)]
     k = sc.obstacles.shape[1]
-    return Bench(av.step, args, 1, note=f"paper scene, {k} obstacle segments, {method}")
+    stage = "" if hardware_stage else ", hardware_stage=False"
+    return Bench(av.step, args, 1, note=f"paper scene, {k} obstacle segments, {method}{stage}")
 
 
 @register("elbowroom Avoider.step, exact", repeat=5000)
@@ -157,6 +159,16 @@ def _step_exact(ctx: Context) -> Bench:
 @register("elbowroom Avoider.step, paper", repeat=5000)
 def _step_paper(ctx: Context) -> Bench:
     return _avoider_case(ctx, "paper")
+
+
+@register("elbowroom Avoider.step, paper, no hardware stage", repeat=5000)
+def _step_paper_nostage(ctx: Context) -> Bench:
+    return _avoider_case(ctx, "paper", hardware_stage=False)
+
+
+@register("elbowroom Avoider.step, exact, no hardware stage", repeat=5000)
+def _step_exact_nostage(ctx: Context) -> Bench:
+    return _avoider_case(ctx, "exact", hardware_stage=False)
 
 
 @register("elbowroom paper experiment, 1000 steps, run_batch", repeat=10, quick_repeat=1)
