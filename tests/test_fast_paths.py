@@ -302,7 +302,7 @@ def test_accel_guard_plain_excess_is_numpys_excess():
     for q in (rng.uniform(-0.5, 0.5, 7) for _ in range(3)):
         guard.push(q)
     box = guard.box()
-    plain = guard._plain_excess(box)
+    plain = guard._excess_fn(*guard._box_lists())
     mid = 0.5 * (box[0] + box[1])
     for _ in range(3000):
         q = mid + rng.choice([0.0, 0.5, 2.0, 50.0]) * rng.normal(size=7) * guard._h_acc
@@ -312,9 +312,6 @@ def test_accel_guard_plain_excess_is_numpys_excess():
     q = mid.copy()
     q[2] = np.nan
     assert np.isnan(plain(q)) and np.isnan(guard.excess(q, box))
-    bad = (box[0].copy(), box[1])
-    bad[0][1] = np.nan
-    assert guard._plain_excess(bad) is None  # a non-finite box: the numpy path
 
 
 def test_accel_guard_plain_box_is_numpys_box():

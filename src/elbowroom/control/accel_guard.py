@@ -176,28 +176,18 @@ class AccelGuard:
         q = np.clip(np.asarray(q, dtype=float), self.robot.lower, self.robot.upper)
         return float(np.max(np.maximum(lo - q, q - hi) / self._h_acc))
 
-    def _plain_excess(self, box):
-        """:meth:`excess` against ``box`` as a function of plain floats (the same IEEE
-        operations, so the same value for finite joints; None where ``box`` is not
-        finite, and a NaN joint falls back to :meth:`excess`)."""
-        lo, hi = box
-        lo_l, hi_l = lo.tolist(), hi.tolist()
-        if not all(math.isfinite(v) for v in lo_l + hi_l):
-            return None
-        return self._excess_fn(lo_l, hi_l, box)
-
-    def _excess_fn(self, lo_l, hi_l, box):
-        """The plain-float excess against the box ``(lo_l, hi_l)`` (finite lists; ``box``
-        the same as arrays, or None to build them for a NaN joint)."""
+    def _excess_fn(self, lo_l, hi_l):
+        """:meth:`excess` against the finite box ``(lo_l, hi_l)`` (lists) as a function of
+        plain floats: the same IEEE operations, so the same value; a NaN joint goes
+        through :meth:`excess` (numpy's propagation rules)."""
         rows = list(zip(self._lower, self._upper, lo_l, hi_l, self._h_acc_l, strict=True))
 
         def excess(q) -> float:
             worst = -math.inf
             for x, (ql, qu, bl, bh, h) in zip(q.tolist(), rows, strict=True):
                 if not ql <= x <= qu:
-                    if x != x:  # NaN: numpy's propagation rules
-                        arrays = box if box is not None else (np.array(lo_l), np.array(hi_l))
-                        return self.excess(q, arrays)
+                    if x != x:
+                        return self.excess(q, (np.array(lo_l), np.array(hi_l)))
                     x = ql if x < ql else qu
                 a, b = bl - x, x - bh
                 e = (a if a >= b else b) / h
@@ -242,11 +232,13 @@ class AccelGuard:
             ``within``: the returned joints lie in the box.
         """
         plain = self._box_lists()
-        if plain is None:
+        if plain is None:  # a non-finite history: numpy's rules throughout
             box = self.box()
-            excess = self._plain_excess(box) or (lambda qq: self.excess(qq, box))
+
+            def excess(qq):
+                return self.excess(qq, box)
         else:
-            excess = self._excess_fn(*plain, None)
+            excess = self._excess_fn(*plain)
         if excess(np.asarray(q, dtype=float)) <= 0.0:
             return alpha_f, q, status, False, True
         if plain is not None:

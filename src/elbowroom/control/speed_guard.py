@@ -47,7 +47,8 @@ class SpeedGuard:
         self.robot, self.dt, self.config = robot, dt, config
         # Per-joint step limit as plain floats: the checks of every step run on 7 floats,
         # where numpy's per-call overhead (a few us per reduction) would dominate.
-        self._step_limit = (robot.max_speed * dt).tolist()
+        self._step_arr = robot.max_speed * dt
+        self._step_limit = self._step_arr.tolist()
         self._bounds = list(zip(robot.lower.tolist(), robot.upper.tolist(), strict=True))
         self._last: np.ndarray | None = None
         self._last_list: list | None = None
@@ -194,7 +195,7 @@ class SpeedGuard:
         # unwrap or a non-finite entry go through excess itself.
         d = np.abs(q - self.last_q)
         plain = np.all(d <= math.pi, axis=1)
-        worst = np.max(d / (self.robot.max_speed * self.dt), axis=1).tolist()
+        worst = np.max(d / self._step_arr, axis=1).tolist()
         return [
             math.inf if status[i] == _k.IKStatus.UNREACHABLE
             else (worst[i] if plain[i] else excess(q[i]))
