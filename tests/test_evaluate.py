@@ -513,11 +513,13 @@ def test_cli_evaluate_quiet_and_bad_flags(tmp_path, capsys):
 
 
 def test_register_adds_the_parser():
+    from elbowroom.experiments import evaluate_cli
+
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
-    ev.register(sub)
+    evaluate_cli.register(sub)
     args = parser.parse_args(["evaluate", "--scheduler", "tcp://h:8786", "--seed", "0"])
-    assert args.func is ev._cmd_evaluate and args.scheduler == "tcp://h:8786"
+    assert args.func is evaluate_cli._cmd_evaluate and args.scheduler == "tcp://h:8786"
     assert args.scenarios == 50 and args.workers is None and args.seed == 0
     assert args.hardware_stage is True
     assert parser.parse_args(["evaluate", "--no-hardware-stage"]).hardware_stage is False

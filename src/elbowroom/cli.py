@@ -37,7 +37,7 @@ __all__ = ["DEFAULT_POLES", "EXTENSIONS", "build_parser", "main"]
 EXTENSIONS = (
     "elbowroom.validation.replay",
     "elbowroom.viz.viewer",
-    "elbowroom.experiments.evaluate",
+    "elbowroom.experiments.evaluate_cli",
 )
 #: Poles of the trade-off study, 1/s (the paper's 0.2 first).
 DEFAULT_POLES = (0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
