@@ -1,5 +1,5 @@
-"""Frozen copy of the original vectorized FK / IK (commit 78f0e3a, with the documented
-free-joint rules of commit 2ae756e and after applied), kept for consistency tests only.
+"""Frozen copy of the original scalar IK (commit 78f0e3a, with the documented free-joint
+rules of commit 2ae756e and after applied), kept for consistency tests only.
 
 NOT an independent reference: it is the same text as the closed form and imports its
 thresholds and statuses. The independent reference is tests/reference_kinematics.py
@@ -15,164 +15,6 @@ import math
 import numpy as np
 
 from elbowroom.kinematics.closed_form import FREE_TOL, REACH_TOL, SINGULAR_TOL, IKStatus
-
-
-def fk_frames(geom: tuple[float, float, float, float], q: np.ndarray):
-    """Rotations R2, R4, R7 and key points, vectorized over leading dimensions.
-
-    Parameters
-    ----------
-    geom : (d_bs, d_se, d_ew, d_wf), m
-    q : array, shape (..., 7), rad
-
-    Returns
-    -------
-    R2, R4, R7 : arrays, shape (..., 3, 3)
-    points : array, shape (..., 4, 3): shoulder, elbow, wrist, flange in base frame, m
-    """
-    d_bs, d_se, d_ew, d_wf = geom
-    c = np.cos(q)
-    s = np.sin(q)
-    shape = q.shape[:-1]
-
-    def rz(i):
-        m = np.zeros((*shape, 3, 3))
-        m[..., 0, 0] = c[..., i]
-        m[..., 0, 1] = -s[..., i]
-        m[..., 1, 0] = s[..., i]
-        m[..., 1, 1] = c[..., i]
-        m[..., 2, 2] = 1.0
-        return m
-
-    def ry(i, sign=1.0):
-        m = np.zeros((*shape, 3, 3))
-        m[..., 0, 0] = c[..., i]
-        m[..., 0, 2] = sign * s[..., i]
-        m[..., 2, 0] = -sign * s[..., i]
-        m[..., 2, 2] = c[..., i]
-        m[..., 1, 1] = 1.0
-        return m
-
-    r2 = rz(0) @ ry(1)
-    r4 = r2 @ rz(2) @ ry(3, -1.0)
-    r7 = r4 @ rz(4) @ ry(5) @ rz(6)
-    points = np.empty((*shape, 4, 3))
-    points[..., 0, :] = (0.0, 0.0, d_bs)
-    points[..., 1, :] = points[..., 0, :] + d_se * r2[..., :, 2]
-    points[..., 2, :] = points[..., 1, :] + d_ew * r4[..., :, 2]
-    points[..., 3, :] = points[..., 2, :] + d_wf * r7[..., :, 2]
-    return r2, r4, r7, points
-
-
-def _reference_direction(u: np.ndarray):
-    """Unit v0 (elbow-up reference) for unit axes u (..., 3), and the undefined mask."""
-    v0 = -u[..., 2:3] * u
-    v0[..., 2] += 1.0
-    n0 = np.linalg.norm(v0, axis=-1)
-    undefined = n0 < SINGULAR_TOL
-    # Fallback when u is on the joint-1 axis: the base x axis replaces e_z.
-    alt = -u[..., 0:1] * u
-    alt[..., 0] += 1.0
-    v0 = np.where(undefined[..., None], alt, v0)
-    v0 /= np.linalg.norm(v0, axis=-1, keepdims=True)
-    return v0, undefined
-
-
-def ik_vectorized(geom, pose: np.ndarray, alpha: np.ndarray, config: np.ndarray):
-    """Closed-form IK, vectorized. Inputs already validated and broadcast.
-
-    Parameters
-    ----------
-    geom : (d_bs, d_se, d_ew, d_wf)
-    pose : (..., 4, 4) flange poses in the base frame
-    alpha : (...) arm angles, rad
-    config : (...) integer configurations 0..7
-
-    Returns
-    -------
-    q : (..., 7), NaN where unreachable
-    status : (...) int8 codes of :class:`IKStatus`
-    """
-    d_bs, d_se, d_ew, d_wf = geom
-    rot = pose[..., :3, :3]
-    p = pose[..., :3, 3]
-    g2 = np.where(config & 1, -1.0, 1.0)
-    g4 = np.where(config & 2, -1.0, 1.0)
-    g6 = np.where(config & 4, -1.0, 1.0)
-
-    x = p - d_wf * rot[..., :, 2]
-    x[..., 2] -= d_bs
-    l2 = np.sum(x * x, axis=-1)
-    length = np.sqrt(l2)
-    c4 = (l2 - d_se * d_se - d_ew * d_ew) / (2.0 * d_se * d_ew)
-    unreachable = (np.abs(c4) > 1.0 + REACH_TOL) | (length == 0.0)
-    c4 = np.clip(c4, -1.0, 1.0)
-    s4 = np.sqrt(1.0 - c4 * c4)
-    elbow_sing = s4 < SINGULAR_TOL
-    s4 = np.where(elbow_sing, 0.0, s4)  # exact straight/folded elbow in the singular band
-    c4 = np.where(elbow_sing, np.where(c4 < 0.0, -1.0, 1.0), c4)
-    q4 = g4 * np.arctan2(s4, c4)
-
-    safe_len = np.where(length > 0.0, length, 1.0)
-    u = x / safe_len[..., None]
-    u = np.where((length > 0.0)[..., None], u, np.array([0.0, 0.0, 1.0]))
-    v0, ref_undef = _reference_direction(u)
-    w0 = np.cross(u, v0)
-    axial = (l2 + d_se * d_se - d_ew * d_ew) / (2.0 * safe_len)
-    radius = d_se * d_ew * s4 / safe_len
-    ca = np.cos(alpha)[..., None]
-    sa = np.sin(alpha)[..., None]
-    d1 = (axial[..., None] * u + radius[..., None] * (ca * v0 + sa * w0)) / d_se
-
-    s2 = np.hypot(d1[..., 0], d1[..., 1])
-    shoulder_sing = s2 < SINGULAR_TOL
-    q2 = g2 * np.arctan2(s2, d1[..., 2])
-    q1 = np.where(s2 < FREE_TOL, 0.0, np.arctan2(g2 * d1[..., 1], g2 * d1[..., 0]))
-
-    # Forearm direction in frame 2: w = R2^T d2, d2 = (P_w - P_e) / d_ew.
-    d2 = (x - d_se * d1) / d_ew
-    c1, s1 = np.cos(q1), np.sin(q1)
-    c2, s2v = np.cos(q2), np.sin(q2)
-    t = c1 * d2[..., 0] + s1 * d2[..., 1]
-    wx = c2 * t - s2v * d2[..., 2]
-    wy = -s1 * d2[..., 0] + c1 * d2[..., 1]
-    q3 = np.where(wx * wx + wy * wy < FREE_TOL * FREE_TOL, 0.0, np.arctan2(-g4 * wy, -g4 * wx))
-
-    # R4 = Rz(q1) Ry(q2) Rz(q3) Ry(-q4); M = R4^T R.
-    zero = np.zeros_like(q1)
-    one = np.ones_like(q1)
-    r4 = (
-        _rz(q1, zero, one)
-        @ _ry(np.cos(q2), np.sin(q2), zero, one)
-        @ _rz(q3, zero, one)
-        @ _ry(c4, -g4 * s4, zero, one)
-    )
-    m = np.swapaxes(r4, -1, -2) @ rot
-    s6 = np.hypot(m[..., 0, 2], m[..., 1, 2])
-    wrist_sing = s6 < SINGULAR_TOL
-    q6 = g6 * np.arctan2(s6, m[..., 2, 2])
-    q5 = np.where(s6 < FREE_TOL, 0.0, np.arctan2(g6 * m[..., 1, 2], g6 * m[..., 0, 2]))
-    # Rz(q7) = Ry(q6)^T Rz(q5)^T M: exact also when axes 5 and 7 align.
-    c5, s5 = np.cos(q5), np.sin(q5)
-    c6, s6v = np.cos(q6), np.sin(q6)
-    a0 = c5 * m[..., 0, 0] + s5 * m[..., 1, 0]  # (Rz(q5)^T M)[0, 0]
-    a1 = -s5 * m[..., 0, 0] + c5 * m[..., 1, 0]  # [1, 0]
-    a2 = m[..., 2, 0]  # [2, 0]
-    n00 = c6 * a0 - s6v * a2
-    q7 = np.arctan2(a1, n00)
-
-    q = np.stack([q1, q2, q3, q4, q5, q6, q7], axis=-1)
-    status = np.zeros(q1.shape, dtype=np.int8)
-    for mask, code in (
-        (wrist_sing, IKStatus.WRIST_SINGULAR),
-        (shoulder_sing, IKStatus.SHOULDER_SINGULAR),
-        (ref_undef, IKStatus.REFERENCE_UNDEFINED),
-        (elbow_sing, IKStatus.ELBOW_SINGULAR),
-        (unreachable, IKStatus.UNREACHABLE),
-    ):
-        status = np.where(mask, np.int8(code), status)
-    q = np.where(unreachable[..., None], np.nan, q)
-    return q, status
 
 
 def _rz(a, zero, one):
@@ -193,7 +35,7 @@ def _ry(c, s, zero, one):
 def ik_scalar(geom, pose_rows, alpha: float, config: int):
     """Closed-form IK for one pose in plain floats (no allocation per step).
 
-    Same mathematics as :func:`ik_vectorized`, written for the control loop.
+    The original closed form, written for the control loop.
 
     Parameters
     ----------
