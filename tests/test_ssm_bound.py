@@ -167,3 +167,38 @@ def test_bad_arguments_name_themselves():
         throughput_bound(sc, P, refine=2.5)
     with pytest.raises(InputError, match=rf"refine: must be in \[1, {MAX_REFINE}\]"):
         throughput_bound(sc, P, refine=0)
+
+
+def test_evaluate_bound_writes_its_files_and_keeps_a_users(tmp_path):
+    from elbowroom.experiments.ssm_bound import evaluate_bound
+
+    out = tmp_path / "bound"
+    res = evaluate_bound(3, seed=0, workers=1, out_dir=out, n_samples=20, refine=10)
+    rows, summary = res["rows"], res["summary"]
+    assert [r["scenario"] for r in rows] == [0, 1, 2]
+    # Each row is the scenario's own bound (evaluate --ssm's draws: seed 0's children).
+    for r, ss in zip(rows, scenario_seed(0).spawn(3), strict=True):
+        sc = random_scenario(ss, 20)
+        assert r["loss_bound"] == pytest.approx(throughput_bound(sc, P, 10).loss, abs=0.0)
+    assert summary["loss_bound_sum"] == pytest.approx(sum(r["loss_bound"] for r in rows))
+    assert summary["target_possible"] == (summary["loss_bound_sum"] <= 1.0)
+    assert {p.name for p in out.iterdir()} == {"ssm_bound.json", "ssm_bound.md"}
+    assert "every compliant run loses at least" in (out / "ssm_bound.md").read_text()
+    evaluate_bound(1, seed=0, workers=1, out_dir=out, n_samples=20, refine=10)  # its own
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "ssm_bound.md").write_text("my notes")
+    with pytest.raises(InputError, match="that a previous bound did not write"):
+        evaluate_bound(1, seed=0, workers=1, out_dir=mine, n_samples=20)
+    assert (mine / "ssm_bound.md").read_text() == "my notes"
+
+
+def test_cli_ssm_bound(tmp_path, capsys):
+    from elbowroom.cli import main
+
+    out = tmp_path / "b"
+    assert main(["evaluate", "--ssm-bound", "--scenarios", "2", "--samples", "12",
+                 "--workers", "1", "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "SSM throughput bound over 2 scenarios" in text
+    assert (out / "ssm_bound.json").is_file()

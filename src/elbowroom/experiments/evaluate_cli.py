@@ -101,6 +101,13 @@ def register(subparsers) -> None:
         " SSMParameters())",
     )
     p.add_argument(
+        "--ssm-bound",
+        action="store_true",
+        help="instead of running methods: the upper bound of any compliant SSM run's"
+        " throughput from the wrist-flange link, which no arm angle moves"
+        " (experiments.ssm_bound; with --ssm-params; writes ssm_bound.json, ssm_bound.md)",
+    )
+    p.add_argument(
         "--no-hardware-stage",
         dest="hardware_stage",
         action="store_false",
@@ -135,6 +142,8 @@ def _cmd_evaluate(args) -> int:
     if args.robots != 1:
         return _cmd_evaluate_cells(args, say)
     workers = args.workers or min(os.cpu_count() or 1, args.scenarios)
+    if getattr(args, "ssm_bound", False):
+        return _cmd_evaluate_bound(args, say, workers)
     if getattr(args, "ssm", False):
         return _cmd_evaluate_ssm(args, say, workers)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
@@ -197,20 +206,43 @@ def _cmd_evaluate_ssm(args, say, workers) -> int:
         if done == total or done % max(1, total // 10) == 0:
             say(f"  {done}/{total} scenarios")
 
-    params = None
-    if args.ssm_params is not None:
-        import tomllib
-
-        from ..errors import ConfigError
-        from ..ssm.parameters import SSMParameters
-
-        try:
-            data = tomllib.loads(Path(args.ssm_params).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise ConfigError("--ssm-params", f"cannot read {args.ssm_params!r}: {exc}") from None
-        params = SSMParameters.from_dict(data.get("ssm", {}))
+    params = _ssm_params(args)
     res = evaluate_ssm(args.scenarios, args.seed, workers, args.out, args.samples,
                        progress=progress, params=params)  # fmt: skip
     say(markdown_ssm_summary(res["summary"]))
     say(f"ssm.json, ssm.md in {args.out} ({res['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _ssm_params(args):
+    """The ``--ssm-params`` file's SSM parameters, or None (the defaults)."""
+    if args.ssm_params is None:
+        return None
+    import tomllib
+
+    from ..errors import ConfigError
+    from ..ssm.parameters import SSMParameters
+
+    try:
+        data = tomllib.loads(Path(args.ssm_params).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError("--ssm-params", f"cannot read {args.ssm_params!r}: {exc}") from None
+    return SSMParameters.from_dict(data.get("ssm", {}))
+
+
+def _cmd_evaluate_bound(args, say, workers) -> int:
+    """``evaluate --ssm-bound``: the throughput bound (:mod:`.ssm_bound`)."""
+    from .ssm_bound import evaluate_bound, markdown_bound
+
+    say(f"elbowroom evaluate --ssm-bound: {args.scenarios} scenarios x {args.samples}"
+        f" samples, seed {args.seed}, {workers} worker(s) -> {args.out}")  # fmt: skip
+
+    def progress(done, total):
+        if done == total or done % max(1, total // 10) == 0:
+            say(f"  {done}/{total} scenarios")
+
+    res = evaluate_bound(args.scenarios, args.seed, workers, args.out, args.samples,
+                         params=_ssm_params(args), progress=progress)  # fmt: skip
+    say(markdown_bound(res["summary"]))
+    say(f"ssm_bound.json, ssm_bound.md in {args.out} ({res['wall_time_s']:.1f} s)")
     return 0

@@ -61,7 +61,14 @@ from ..ssm.parameters import SSMParameters
 from .evaluate_ssm import CLOSER_TOL, WRIST_FLANGE  # the evaluation's rule, the same link
 from .scenarios import Scenario
 
-__all__ = ["DEFAULT_REFINE", "MAX_REFINE", "ThroughputBound", "loss_bound_sum", "throughput_bound"]
+__all__ = [
+    "DEFAULT_REFINE",
+    "MAX_REFINE",
+    "ThroughputBound",
+    "evaluate_bound",
+    "markdown_bound",
+    "throughput_bound",
+]
 
 #: Grid points per sample interval (dt / 100 = 0.5 ms of task time at dt = 50 ms). The
 #: grid's distance slack lets the programme creep by a few grid steps per cycle where a
@@ -239,6 +246,134 @@ def _link_on_grid(sc: Scenario, m: int) -> tuple[np.ndarray, np.ndarray, np.ndar
     return wrist, flange, delta
 
 
-def loss_bound_sum(scenarios, params: SSMParameters | None = None, refine: int = DEFAULT_REFINE):
-    """Sum of :attr:`ThroughputBound.loss` over ``scenarios`` (an iterable)."""
-    return math.fsum(throughput_bound(sc, params, refine).loss for sc in scenarios)
+def evaluate_bound(
+    n_scenarios: int,
+    seed: int = 0,
+    workers: int = 1,
+    out_dir=None,
+    n_samples: int | None = None,
+    dt: float | None = None,
+    params: SSMParameters | None = None,
+    refine: int = DEFAULT_REFINE,
+    progress=None,
+) -> dict:
+    """The bound on the scenarios of ``evaluate --ssm`` (same seeds and draws).
+
+    The issue's throughput target asks ``exact+ssm`` to lose at most a third of what
+    ``none+ssm`` loses. ``none+ssm`` loses at most 1 per scenario, so where the bound's
+    summed loss exceeds ``n_scenarios / 3`` no compliant controller meets the target on
+    these scenarios, whatever ``none+ssm`` loses (``"target_possible": False``).
+
+    Writes ``ssm_bound.json`` and ``ssm_bound.md`` into ``out_dir`` (atomically; an
+    existing file is replaced only when it is a previous bound's) when given.
+
+    Returns
+    -------
+    dict
+        ``rows`` (per scenario: index, name, loss bound, progress bound, duration),
+        ``summary`` (sums), ``wall_time_s``.
+    """
+    import time
+
+    from .randomized import DEFAULT_DT, DEFAULT_SAMPLES, scenario_seed
+
+    params = SSMParameters() if params is None else params
+    n_samples = DEFAULT_SAMPLES if n_samples is None else int(n_samples)
+    dt = DEFAULT_DT if dt is None else float(dt)
+    t0 = time.perf_counter()
+    specs = [
+        {"index": i, "seed": ss, "n_samples": n_samples, "dt": dt, "params": params,
+         "refine": refine}
+        for i, ss in enumerate(scenario_seed(seed).spawn(n_scenarios))
+    ]  # fmt: skip
+    rows = []
+    if workers <= 1:
+        for spec in specs:
+            rows.append(_bound_task(spec))
+            if progress:
+                progress(len(rows), len(specs))
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(_bound_task, s) for s in specs]):
+                rows.append(fut.result())
+                if progress:
+                    progress(len(rows), len(specs))
+    rows.sort(key=lambda r: r["scenario"])
+    total = math.fsum(r["loss_bound"] for r in rows)
+    summary = {
+        "scenarios": n_scenarios,
+        "refine": refine,
+        "loss_bound_sum": total,
+        "loss_bound_mean": total / max(n_scenarios, 1),
+        "target_budget_at_most": n_scenarios / 3.0,
+        "target_possible": bool(total <= n_scenarios / 3.0),
+    }
+    wall = time.perf_counter() - t0
+    doc = {"kind": BOUND_KIND, "seed": seed, "samples": n_samples, "dt": dt,
+           "ssm": {k: list(v) if isinstance(v, tuple) else v
+                   for k, v in params.__dict__.items()},
+           "summary": summary, "rows": rows, "wall_time_s": wall}  # fmt: skip
+    if out_dir is not None:
+        _write_outputs(out_dir, doc)
+    return {"rows": rows, "summary": summary, "wall_time_s": wall}
+
+
+#: ``ssm_bound.json``'s ``kind``: an existing file is replaced only when it has it.
+BOUND_KIND = "elbowroom.ssm_bound"
+
+
+def markdown_bound(summary: dict) -> str:
+    """The summary as Markdown lines."""
+    s = summary
+    verdict = (
+        "possible as far as this bound knows"
+        if s["target_possible"]
+        else "impossible for every compliant controller"
+    )
+    return (
+        f"SSM throughput bound over {s['scenarios']} scenarios (wrist-flange link, grid dt /"
+        f" {s['refine']}): every compliant run loses at least {s['loss_bound_sum']:.2f}"
+        f" (mean {s['loss_bound_mean']:.3f} per scenario). none+ssm loses at most"
+        f" {s['scenarios']}, so the target (exact+ssm loses at most a third of none+ssm's"
+        f" loss, at most {s['target_budget_at_most']:.2f}) is {verdict} on these scenarios."
+    )
+
+
+def _bound_task(spec: dict) -> dict:
+    from .randomized import random_scenario
+
+    sc = random_scenario(spec["seed"], spec["n_samples"], spec["dt"])
+    b = throughput_bound(sc, spec["params"], spec["refine"])
+    return {"scenario": spec["index"], "name": sc.name, "loss_bound": b.loss,
+            "progress_bound": b.progress, "duration": b.duration}  # fmt: skip
+
+
+def _write_outputs(out_dir, doc: dict) -> None:
+    import json
+    from pathlib import Path
+
+    from .._atomic import atomic_path
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {str(out)!r} is a file, expected a folder")
+    target = out / "ssm_bound.json"
+    if target.exists() or (out / "ssm_bound.md").exists():
+        try:
+            kind = json.loads(target.read_text(encoding="utf-8")).get("kind")
+        except (OSError, ValueError, AttributeError):
+            kind = None
+        if kind != BOUND_KIND:
+            raise InputError(
+                f"--out: {str(out)!r} holds ssm_bound.json or ssm_bound.md that a previous"
+                " bound did not write; choose another folder"
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in (
+        ("ssm_bound.json", json.dumps(doc, indent=1)),
+        ("ssm_bound.md", markdown_bound(doc["summary"])),
+    ):
+        with atomic_path(out / name) as tmp, tmp.open("w") as fh:
+            fh.write(text + "\n")
