@@ -5,9 +5,12 @@ task time :math:`s`, s) with progress :math:`s(t)` whose rate :math:`\dot s \in 
 chosen every cycle. This module holds the pieces that do not depend on people:
 
 - :class:`TaskPath`: poses sampled at task times, interpolated on SE(3) (position
-  linearly, orientation by spherical linear interpolation,
-  :class:`scipy.spatial.transform.Slerp`): exact at the samples, constant speed and
-  constant angular velocity between them; held at the ends.
+  linearly, orientation by spherical linear interpolation: between samples
+  :math:`R_i` and :math:`R_{i+1}`, :math:`R(w) = R_i \exp(w\,\log(R_i^T R_{i+1}))`, the
+  rotation vector of each interval taken from :class:`scipy.spatial.transform.Slerp`,
+  the product in closed form on quaternions, as Slerp computes it, to rounding): exact
+  at the samples, constant speed and constant angular velocity between them; held at
+  the ends.
 - :func:`admissible`: whether a joint command keeps every joint within its position,
   speed and acceleration limits, and able to stop before a position limit.
 - :func:`limited_track`: the command nearest a reference that is admissible (per-joint
@@ -24,6 +27,8 @@ n \ddot q_{max} \Delta t)^+`), so that a stop is always possible inside the limi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._checks import as_float_array, as_pose
@@ -31,6 +36,11 @@ from ..errors import InputError
 from ..kinematics.robot import Robot
 
 __all__ = ["LIMIT_TOL", "TaskPath", "admissible", "limited_track"]
+
+#: Rotation angle (rad) up to which a rotation vector's quaternion uses the Taylor
+#: series of sin(x/2)/x (scipy's Rotation.from_rotvec switches at the same angle:
+#: the series' error there is below 1e-19, the division's rounding is not).
+SMALL_ANGLE = 1e-3
 
 #: Relative tolerance of the speed and acceleration checks, and absolute one (rad) of
 #: the position check: floating-point rounding of commands built to meet the limits
@@ -71,6 +81,11 @@ class TaskPath:
         self.poses = p.copy()
         self._rot = Rotation.from_matrix(p[:, :3, :3])
         self._slerp = Slerp(t, self._rot) if t.size > 1 else None
+        if self._slerp is not None:
+            # Per interval: the start's quaternion (x, y, z, w) and Slerp's rotation vector
+            # to the end, as plain floats for pose()'s closed form.
+            self._quat = self._rot.as_quat()[:-1].tolist()
+            self._rotvec = np.asarray(self._slerp.rotvecs, dtype=float).tolist()
 
     @classmethod
     def from_scenario(cls, scenario) -> TaskPath:
@@ -100,9 +115,37 @@ class TaskPath:
             return self.poses[i].copy()
         if w >= 1.0:
             return self.poses[i + 1].copy()
-        out[:3, :3] = self._slerp([s]).as_matrix()[0]
+        out[:3, :3] = _slerp_matrix(self._quat[i], self._rotvec[i], w)
         out[:3, 3] = (1.0 - w) * self.poses[i, :3, 3] + w * self.poses[i + 1, :3, 3]
         return out
+
+
+def _slerp_matrix(quat, rotvec, w: float) -> list[list[float]]:
+    """The rotation matrix of ``quat * exp(w rotvec)`` (quaternions (x, y, z, w), plain
+    floats): Slerp's interpolant in closed form (module docstring). Rows, (3, 3)."""
+    vx, vy, vz = w * rotvec[0], w * rotvec[1], w * rotvec[2]
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if angle <= SMALL_ANGLE:
+        a2 = angle * angle
+        scale = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
+    else:
+        scale = math.sin(0.5 * angle) / angle
+    bx, by, bz, bw = scale * vx, scale * vy, scale * vz, math.cos(0.5 * angle)
+    ax, ay, az, aw = quat
+    # Hamilton product a b.
+    x = aw * bx + bw * ax + (ay * bz - az * by)
+    y = aw * by + bw * ay + (az * bx - ax * bz)
+    z = aw * bz + bw * az + (ax * by - ay * bx)
+    r = aw * bw - (ax * bx + ay * by + az * bz)
+    n = math.sqrt(x * x + y * y + z * z + r * r)
+    x, y, z, r = x / n, y / n, z / n, r / n
+    x2, y2, z2, r2 = x * x, y * y, z * z, r * r
+    xy, zr, xz, yr, yz, xr = x * y, z * r, x * z, y * r, y * z, x * r
+    return [
+        [x2 - y2 - z2 + r2, 2.0 * (xy - zr), 2.0 * (xz + yr)],
+        [2.0 * (xy + zr), -x2 + y2 - z2 + r2, 2.0 * (yz - xr)],
+        [2.0 * (xz - yr), 2.0 * (yz + xr), -x2 - y2 + z2 + r2],
+    ]
 
 
 def stopping_room(robot: Robot, q: np.ndarray, qd: np.ndarray, dt: float) -> np.ndarray:
@@ -115,7 +158,38 @@ def stopping_room(robot: Robot, q: np.ndarray, qd: np.ndarray, dt: float) -> np.
 
 def admissible(robot: Robot, q, q_prev, qd_prev, dt: float) -> tuple[bool, str]:
     """Whether the command ``q`` after ``q_prev`` (at joint velocity ``qd_prev``) is
-    within every limit; (ok, name of the first violated limit or "")."""
+    within every limit; (ok, name of the first violated limit or "").
+
+    Compiled (:func:`elbowroom._kernels.fastssm.admissible_code`, the same checks in
+    the same order) where numba can be imported, else :func:`_admissible_numpy`."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (7,):
+        return False, "nonfinite"
+    kern = _FASTSSM[0] if _FASTSSM else _fastssm()
+    if kern is None:
+        return _admissible_numpy(robot, q, q_prev, qd_prev, dt)
+    code = kern.admissible_code(
+        q, np.asarray(q_prev, dtype=float), np.asarray(qd_prev, dtype=float), float(dt),
+        robot.lower, robot.upper, robot.max_speed, robot.max_acceleration,
+    )  # fmt: skip
+    return code == 0, LIMIT_NAMES[code]
+
+
+#: admissible's names of the violated limit, by the compiled kernel's code.
+LIMIT_NAMES = ("", "nonfinite", "position", "speed", "acceleration", "stopping")
+_FASTSSM: list = []
+
+
+def _fastssm():
+    """The compiled kernels (``load("fastssm")``), or None; loaded once."""
+    from .._kernels import load
+
+    _FASTSSM.append(load("fastssm"))
+    return _FASTSSM[0]
+
+
+def _admissible_numpy(robot: Robot, q, q_prev, qd_prev, dt: float) -> tuple[bool, str]:
+    """:func:`admissible`'s numpy reference."""
     q = np.asarray(q, dtype=float)
     if q.shape != (7,) or not np.all(np.isfinite(q)):
         return False, "nonfinite"

@@ -81,6 +81,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import as_float_array
+from .._kernels import load
 from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
@@ -97,6 +98,7 @@ __all__ = [
     "link_point_velocities",
     "link_segments",
     "separation",
+    "separation_compiled",
 ]
 
 LINK_NAMES = ("base-shoulder", "shoulder-elbow", "elbow-wrist", "wrist-flange")
@@ -244,6 +246,7 @@ def separation(
     extra_radius=None,
     min_stopping_time: float = 0.0,
     qd_alpha=None,
+    backend: str = "auto",
 ) -> SeparationResult:
     """S and S_p for every robot link and human element (module docstring).
 
@@ -267,6 +270,9 @@ def separation(
     qd_alpha : array, shape (7,), optional
         The arm-angle part of ``qd``, rad/s (module docstring): the joint velocity of the
         elbow's self-motion at the flange pose. Default: zero (all task motion).
+    backend : {"auto", "numba", "numpy"}
+        The compiled kernel (:mod:`elbowroom._kernels.fastssm`; ``"auto"``: where numba
+        can be imported) or the numpy reference; they agree to rounding (a few ulp).
 
     Returns
     -------
@@ -301,6 +307,53 @@ def separation(
         raise InputError(f"qd_alpha: expected shape (7,), got {qd_alpha.shape}")
     if not (np.isfinite(min_stopping_time) and min_stopping_time >= 0.0):
         raise InputError(f"min_stopping_time: must be >= 0 s, got {min_stopping_time!r}")
+    r_h = params.human_radius
+    if extra_radius is not None:
+        extra = as_float_array(extra_radius, "extra_radius", ())
+        if extra.shape != (h.shape[0],) or np.any(extra < 0.0):
+            raise InputError(
+                f"extra_radius: expected {h.shape[0]} values >= 0, got shape {extra.shape}"
+            )
+        r_h = r_h + extra[None, :]
+    kern = load("fastssm", backend)
+    if kern is None:
+        return _separation_numpy(robot, q, qd, h, params, r_h, min_stopping_time, qd_alpha)
+    r_k = np.ascontiguousarray(np.broadcast_to(r_h, (1, h.shape[0]))[0], dtype=float)
+    return separation_compiled(
+        kern, robot.geometry, q, qd, qd_alpha, np.ascontiguousarray(h), params,
+        np.asarray(params.link_radii, dtype=float), r_k, lever_arms(robot),
+        robot.max_acceleration, min_stopping_time,
+    )  # fmt: skip
+
+
+def separation_compiled(
+    kern, geom, q, qd, qd_alpha, humans, params, radii, r_h, levers, max_acc, min_t
+) -> SeparationResult:
+    """:func:`separation` by the compiled kernel ``kern`` (``load("fastssm")``) on
+    validated, C-contiguous float64 inputs: ``humans`` (K, 2, 3), ``radii`` (4,) the
+    link radii, ``r_h`` (K,) the human radius per element (with its growth),
+    ``levers`` :func:`lever_arms` (4, 7), ``max_acc`` (7,). No checks (the supervisor's
+    fast path; the public function checks first)."""
+    const = params.intrusion + params.human_uncertainty + params.robot_uncertainty
+    (sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, _) = (
+        kern.separation_arrays(
+            geom, q, qd, qd_alpha, humans, radii, r_h, levers, max_acc,
+            params.braking_share, float(min_t), params.human_speed, params.reaction_time,
+            const,
+        )
+    )  # fmt: skip
+    n_k = sep.shape[1]
+    return SeparationResult(
+        separation=sep, protective=s_p, speed_towards=towards, s_h=s_h, s_r=s_r, s_s=s_s,
+        stopping_time=t_s, robot_point=c_p, human_point=c_q,
+        worst=(worst // n_k, worst % n_k) if worst >= 0 else (-1, -1),
+        alpha_stopping_time=float(t_alpha), speed_towards_alpha=towards_alpha,
+    )  # fmt: skip
+
+
+def _separation_numpy(robot, q, qd, h, params, r_h, min_stopping_time, qd_alpha):
+    """:func:`separation`'s numpy reference on validated inputs (``r_h``: scalar or
+    (1, K))."""
     qd_task = qd - qd_alpha
     moving_alpha = bool(np.any(qd_alpha != 0.0))
     links = link_segments(robot, q)  # (4, 2, 3)
@@ -317,14 +370,6 @@ def separation(
         links[:, None, 0], links[:, None, 1], h[None, :, 0], h[None, :, 1]
     )  # (4, K)
     radii = np.asarray(params.link_radii)[:, None]
-    r_h = params.human_radius
-    if extra_radius is not None:
-        extra = as_float_array(extra_radius, "extra_radius", ())
-        if extra.shape != (h.shape[0],) or np.any(extra < 0.0):
-            raise InputError(
-                f"extra_radius: expected {h.shape[0]} values >= 0, got shape {extra.shape}"
-            )
-        r_h = r_h + extra[None, :]
     sep = pair.distance - radii - r_h
     u = pair.s[..., None]
     diff = pair.c_q - pair.c_p

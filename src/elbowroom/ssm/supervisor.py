@@ -95,8 +95,16 @@ from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from .parameters import SSMParameters
+from .._kernels import load
+from ..safety.volume import SafetyVolume
 from .scaling import TaskPath, admissible, limited_track, stopping_room
-from .separation import FD_STEP, alpha_stopping_time, separation
+from .separation import (
+    FD_STEP,
+    alpha_stopping_time,
+    lever_arms,
+    separation,
+    separation_compiled,
+)
 
 __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 
@@ -251,7 +259,35 @@ class Supervisor:
         self._inputs = InputReader(
             self.dt, False, self.obstacle_timeout, self.max_range, self.min_confidence, True
         )
+        # The compiled kernels (numpy references where numba cannot be imported) and
+        # what they take that does not change within a run.
+        self._kern = load("fastssm")
+        self._zeros = np.zeros(7)  # read only
+        self._levers = lever_arms(self.robot)
+        self._radii = np.asarray(ssm.link_radii, dtype=float)
+        vol = reference.safety
+        self._volume = (
+            (float(vol.r_min), float(vol.r_max)) if type(vol) is SafetyVolume else None
+        )
+        self._warm_up()
         self.reset()
+
+    def _warm_up(self) -> None:
+        """Call every compiled kernel once with the argument types of a step, so that
+        numba compiles (or loads from its cache) here and not in the first cycle that
+        meets a person."""
+        if self._kern is None:
+            return
+        q, z = np.zeros(7), np.zeros(7)
+        humans = np.zeros((1, 2, 3))
+        humans[0, :, 0] = 1.0
+        separation_compiled(
+            self._kern, self.robot.geometry, q, z, z, humans, self.ssm, self._radii,
+            np.zeros(1), self._levers, self.robot.max_acceleration, 0.0,
+        )  # fmt: skip
+        if self._volume is not None:
+            self._kern.element_margins(self.robot.geometry, q, humans, np.zeros(1), *self._volume)
+        admissible(self.robot, q, q, z, self.dt)
 
     def reset(self) -> None:
         """Start a new run at the path's start (the reference is reset too)."""
@@ -271,6 +307,7 @@ class Supervisor:
         self._clear_since: float | None = None
         self._inputs.reset()
         self._humans = np.empty((0, 2, 3))
+        self._r_k = np.empty(0)  # human radius per current element (with its growth), m
         self._clock: float | None = None
         self._d_rate = 1.0
         self._n = 0
@@ -284,12 +321,13 @@ class Supervisor:
         if now is None:  # reversed or invalid: the nominal next time
             now = 0.0 if self._clock is None else self._clock + self.dt
         obst = inputs.obstacles_at(obstacles, now, flags)
-        self._humans = obst.segments
+        self._humans = np.ascontiguousarray(obst.segments, dtype=float)
         seen = inputs.obstacle_time
         age = 0.0 if seen is None else max(now - seen, 0.0)
         extra = np.full(obst.segments.shape[0], self.ssm.human_speed * age)
         if obst.radius is not None:
             extra = extra + obst.radius
+        self._r_k = self.ssm.human_radius + extra
         return now, extra, bool(obst.stale or seen is None)
 
     # ------------------------------------------------------------------ helpers
@@ -408,10 +446,19 @@ class Supervisor:
         key = q.tobytes()
         out = self._margin_cache.get(key)
         if out is None:
-            kp = _k.key_points(self.robot.geometry, q)
-            radius = self._extra if self._extra.size else None
-            res = self.reference.safety.segment_margin(kp[0], kp[1], kp[2], self._humans, radius)
-            out = self._margin_cache[key] = np.asarray(res.margin, dtype=float).reshape(-1)
+            if self._kern is not None and self._volume is not None:
+                radius = self._extra if self._extra.size else np.zeros(self._humans.shape[0])
+                out = self._kern.element_margins(
+                    self.robot.geometry, q, self._humans, radius, *self._volume
+                )
+            else:
+                kp = _k.key_points(self.robot.geometry, q)
+                radius = self._extra if self._extra.size else None
+                res = self.reference.safety.segment_margin(
+                    kp[0], kp[1], kp[2], self._humans, radius
+                )
+                out = np.asarray(res.margin, dtype=float).reshape(-1)
+            self._margin_cache[key] = out
         return out
 
     def _margin_ok(self, q) -> bool:
@@ -493,7 +540,7 @@ class Supervisor:
             q_t = self._ik(min(s_t, self.path.duration), a_t)
             if q_t is None:
                 return False
-            sep_t = separation(self.robot, q_t, np.zeros(7), self._humans, p, extra)
+            sep_t = self._sep(q_t, self._zeros, 0.0, d_rate, extra)
             closer = sep_t.separation < prev_sep.separation - VETO_TOL
             if np.any(closer & (sep_t.separation < rest)):
                 return False
@@ -547,6 +594,7 @@ class Supervisor:
         now, extra, stale = self._read(obstacles, t, flags)
         if stale and "stale" not in flags and self._n > 0:
             flags.append("stale")
+        self._extra = extra
         if self._q is None:
             return self._first(obstacles, now, flags, extra)
 
@@ -555,7 +603,6 @@ class Supervisor:
         r_lo, r_hi = max(0.0, self._rate - d_rate), min(1.0, self._rate + d_rate)
         limit_joint = -1
         stop_wanted = stale and self._n > 0
-        self._extra = extra
         self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra, self._qd_alpha)
         self._m_before = self._margins(self._q) if self._humans.shape[0] else np.empty(0)
         ok_lo, why_lo, sep_lo, j_lo, _ = self._candidate(r_lo, alpha, d_rate, extra)
@@ -632,7 +679,15 @@ class Supervisor:
         ``d_rate`` per cycle, ``ceil(rate / d_rate)`` cycles (bounded by
         ``rate / d_rate + 1``)."""
         t_stop = (rate / d_rate + 1.0) * self.dt if rate > 0.0 else 0.0
-        return separation(self.robot, q, qd, self._humans, self.ssm, extra, t_stop, qd_alpha)
+        if self._kern is None or extra is not self._extra:
+            return separation(
+                self.robot, q, qd, self._humans, self.ssm, extra, t_stop, qd_alpha, "numpy"
+            )
+        return separation_compiled(
+            self._kern, self.robot.geometry, q, qd,
+            self._zeros if qd_alpha is None else qd_alpha, self._humans, self.ssm,
+            self._radii, self._r_k, self._levers, self.robot.max_acceleration, t_stop,
+        )  # fmt: skip
 
     def _choose(self, q_ref, ref_ok, s_next, rate, d_rate, extra) -> tuple[np.ndarray, str]:
         """The final command and how it was found ("" for the reference's own).

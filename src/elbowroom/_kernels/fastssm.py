@@ -1,0 +1,354 @@
+r"""Compiled kernels of the speed and separation monitoring step (numba).
+
+Imported lazily through :func:`elbowroom._kernels.load` (``load("fastssm")``) by
+:mod:`elbowroom.ssm`; where numba cannot be imported the numpy references run.
+
+==========================  ==================================================
+kernel                      reference
+==========================  ==================================================
+:func:`separation_arrays`   :func:`elbowroom.ssm.separation.separation`
+:func:`element_margins`     :meth:`elbowroom.safety.volume.SafetyVolume.segment_margin`
+                            (its ``margin``) at the key points of ``q``
+:func:`admissible_code`     :func:`elbowroom.ssm.scaling.admissible`
+:func:`path_pose`           :meth:`elbowroom.ssm.scaling.TaskPath.pose`
+:func:`ik_at`               ``Supervisor._ik`` (the path's pose, ``Robot.ik_q``,
+                            unwrapped towards the last command)
+:func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
+                            plan (:mod:`elbowroom.ssm.braking`)
+==========================  ==================================================
+
+Each kernel transcribes its reference line by line, in the same order of operations,
+so that elementwise results are bitwise equal; sums of three or seven terms (the
+reference's ``vecdot``, ``einsum`` and matrix product) are summed left to right here
+and may differ from numpy's by rounding (a few ulp). ``tests/test_ssm_separation.py``
+checks the kernels against the references, ``tests/test_ssm_regression.py`` the
+supervised step's outputs against a recording of the numpy code. Decorated by
+:func:`elbowroom._kernels._jit.make_jit` (no fastmath, numpy's error model, cached on
+disk, keyed also on the constants below).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kinematics._ik_core import UNREACHABLE
+from ..ssm.scaling import LIMIT_TOL, SMALL_ANGLE
+from ..ssm.separation import COINCIDENT, FD_STEP, STILL
+from ._jit import make_jit
+from .fastgeom_numba import key_points, segment_margin, segment_segment
+from .fastik import checked_ik
+
+_jit = make_jit(globals())
+
+#: :func:`admissible_code`'s codes, in the reference's order of checks.
+OK, NONFINITE, POSITION, SPEED, ACCELERATION, STOPPING = 0, 1, 2, 3, 4, 5
+
+
+@_jit
+def _ends(geom, q):
+    """The five link end points (base origin, shoulder, elbow, wrist, flange), (5, 3)."""
+    kp = key_points(geom, q)
+    out = np.zeros((5, 3))
+    out[1:] = kp
+    return out
+
+
+@_jit
+def _end_velocities(geom, q, qd):
+    """Central differences of the end points along ``qd`` (link_point_velocities), (5, 3)."""
+    lo = np.empty(7)
+    hi = np.empty(7)
+    for j in range(7):
+        step = FD_STEP * qd[j]
+        hi[j] = q[j] + step
+        lo[j] = q[j] - step
+    a = _ends(geom, hi)
+    b = _ends(geom, lo)
+    out = np.empty((5, 3))
+    for i in range(5):
+        for x in range(3):
+            out[i, x] = (a[i, x] - b[i, x]) / (2.0 * FD_STEP)
+    return out
+
+
+@_jit
+def separation_arrays(
+    geom, q, qd, qd_alpha, humans, radii, r_h, levers, max_acc, eta, min_t, v_h, t_r, const
+):
+    """The arrays of :func:`~elbowroom.ssm.separation.separation` (validated inputs).
+
+    Parameters
+    ----------
+    geom : tuple of 4 floats
+    q, qd, qd_alpha : (7,) float64
+    humans : (K, 2, 3) float64
+    radii : (4,) link radii; r_h : (K,) human radius per element (with its growth)
+    levers : (4, 7); max_acc : (7,)
+    eta, min_t, v_h, t_r, const : float
+        braking share, least task stopping time, human speed, reaction time,
+        C + Z_d + Z_r.
+
+    Returns
+    -------
+    sep, s_p, towards, s_h, s_r, s_s : (4, K)
+    t_s : (4,)
+    c_p, c_q : (4, K, 3)
+    towards_alpha : (4, K)
+    t_alpha : float
+    worst : int
+        Flat index of the smallest S - S_p (-1 for K = 0).
+    slack : float
+        That smallest S - S_p (inf for K = 0).
+    """
+    n_k = humans.shape[0]
+    qd_task = np.empty(7)
+    moving_alpha = False
+    for j in range(7):
+        qd_task[j] = qd[j] - qd_alpha[j]
+        if qd_alpha[j] != 0.0:
+            moving_alpha = True
+    ends = _ends(geom, q)
+    vel = _end_velocities(geom, q, qd_task)
+    v_alpha = np.zeros((5, 3))
+    if moving_alpha:
+        elbow = _end_velocities(geom, q, qd_alpha)
+        for x in range(3):
+            v_alpha[2, x] = elbow[2, x]
+    sep = np.empty((4, n_k))
+    towards = np.empty((4, n_k))
+    towards_alpha = np.zeros((4, n_k))
+    c_p = np.empty((4, n_k, 3))
+    c_q = np.empty((4, n_k, 3))
+    for i in range(4):
+        p0, p1 = ends[i], ends[i + 1]
+        for k in range(n_k):
+            h0, h1 = humans[k, 0], humans[k, 1]
+            u, t, dist = segment_segment(p0, p1, h0, h1)
+            for x in range(3):
+                c_p[i, k, x] = p0[x] + u * (p1[x] - p0[x])
+                c_q[i, k, x] = h0[x] + t * (h1[x] - h0[x])
+            sep[i, k] = dist - radii[i] - r_h[k]
+            touching = dist <= COINCIDENT
+            den = 1.0 if touching else dist
+            n0 = (c_q[i, k, 0] - c_p[i, k, 0]) / den
+            n1 = (c_q[i, k, 1] - c_p[i, k, 1]) / den
+            n2 = (c_q[i, k, 2] - c_p[i, k, 2]) / den
+            w = 1.0 - u
+            v0 = w * vel[i, 0] + u * vel[i + 1, 0]
+            v1 = w * vel[i, 1] + u * vel[i + 1, 1]
+            v2 = w * vel[i, 2] + u * vel[i + 1, 2]
+            if touching:
+                tt = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            else:
+                tt = v0 * n0 + v1 * n1 + v2 * n2
+            ta = 0.0
+            if moving_alpha:
+                a0 = w * v_alpha[i, 0] + u * v_alpha[i + 1, 0]
+                a1 = w * v_alpha[i, 1] + u * v_alpha[i + 1, 1]
+                a2 = w * v_alpha[i, 2] + u * v_alpha[i + 1, 2]
+                if touching:
+                    ta = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+                else:
+                    ta = a0 * n0 + a1 * n1 + a2 * n2
+            towards_alpha[i, k] = ta
+            towards[i, k] = tt + ta
+    t_s = np.empty(4)
+    sweep = np.empty(4)
+    for i in range(4):
+        ts = 0.0
+        sw = 0.0
+        for j in range(7):
+            aq = abs(qd_task[j])
+            cand = aq / (eta * max_acc[j]) if levers[i, j] > 0.0 else 0.0
+            ts = max(ts, cand)
+            sw += levers[i, j] * aq
+        if sw > 0.0:
+            ts = max(ts, min_t)
+        t_s[i] = ts
+        sweep[i] = sw
+    t_alpha = 0.0
+    if moving_alpha:
+        share = 1.0 - eta
+        if share <= 0.0:
+            t_alpha = np.inf
+        else:
+            for j in range(7):
+                t_alpha = max(t_alpha, abs(qd_alpha[j]) / (share * max_acc[j]))
+    s_h = np.empty((4, n_k))
+    s_r = np.empty((4, n_k))
+    s_s = np.empty((4, n_k))
+    s_p = np.empty((4, n_k))
+    worst = -1
+    slack = np.inf
+    for i in range(4):
+        for k in range(n_k):
+            ss = 0.5 * t_s[i] * sweep[i]
+            tp = t_s[i]
+            if moving_alpha and towards_alpha[i, k] > STILL:
+                ss = ss + 0.5 * t_alpha * towards_alpha[i, k]
+                tp = max(tp, t_alpha)
+            s_s[i, k] = ss
+            s_h[i, k] = v_h * (t_r + tp)
+            s_r[i, k] = max(towards[i, k], 0.0) * t_r
+            s_p[i, k] = s_h[i, k] + s_r[i, k] + ss + const
+            d = sep[i, k] - s_p[i, k]
+            if worst < 0 or d < slack:
+                worst = i * n_k + k
+                slack = d
+    return sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, slack
+
+
+@_jit
+def element_margins(geom, q, segs, radius, r_min, r_max):
+    """Safety-volume margin of each element at the key points of ``q``: (K,), m
+    (``segment_margin(...).margin``; ``radius`` (K,) subtracted, zeros for none)."""
+    kp = key_points(geom, q)
+    ps, pe, pw = kp[0], kp[1], kp[2]
+    out = np.empty(segs.shape[0])
+    for k in range(segs.shape[0]):
+        out[k] = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0] - radius[k]
+    return out
+
+
+@_jit
+def admissible_code(q, q_prev, qd_prev, dt, lower, upper, max_speed, max_acc):
+    """:func:`~elbowroom.ssm.scaling.admissible`'s first violated limit as a code
+    (:data:`OK`, :data:`NONFINITE`, ...), the checks in the same order."""
+    for j in range(7):
+        if not math.isfinite(q[j]):
+            return NONFINITE
+    for j in range(7):
+        if q[j] < lower[j] - LIMIT_TOL or q[j] > upper[j] + LIMIT_TOL:
+            return POSITION
+    qd = np.empty(7)
+    for j in range(7):
+        qd[j] = (q[j] - q_prev[j]) / dt
+    for j in range(7):
+        if abs(qd[j]) > max_speed[j] * (1.0 + LIMIT_TOL):
+            return SPEED
+    for j in range(7):
+        if abs(qd[j] - qd_prev[j]) > max_acc[j] * dt * (1.0 + LIMIT_TOL):
+            return ACCELERATION
+    for j in range(7):
+        v = qd[j]
+        brake = abs(v) * dt + v * v / (2.0 * max_acc[j])
+        if v > 0.0:
+            room = upper[j] - q[j]
+        elif v < 0.0:
+            room = q[j] - lower[j]
+        else:
+            room = np.inf
+        if room - brake < -LIMIT_TOL:
+            return STOPPING
+    return OK
+
+
+@_jit
+def _slerp_rows(quat, rotvec, w, out):
+    """``elbowroom.ssm.scaling._slerp_matrix`` into ``out[:3, :3]`` (the same operations)."""
+    vx, vy, vz = w * rotvec[0], w * rotvec[1], w * rotvec[2]
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if angle <= SMALL_ANGLE:
+        a2 = angle * angle
+        scale = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
+    else:
+        scale = math.sin(0.5 * angle) / angle
+    bx, by, bz, bw = scale * vx, scale * vy, scale * vz, math.cos(0.5 * angle)
+    ax, ay, az, aw = quat[0], quat[1], quat[2], quat[3]
+    x = aw * bx + bw * ax + (ay * bz - az * by)
+    y = aw * by + bw * ay + (az * bx - ax * bz)
+    z = aw * bz + bw * az + (ax * by - ay * bx)
+    r = aw * bw - (ax * bx + ay * by + az * bz)
+    n = math.sqrt(x * x + y * y + z * z + r * r)
+    x, y, z, r = x / n, y / n, z / n, r / n
+    x2, y2, z2, r2 = x * x, y * y, z * z, r * r
+    xy, zr, xz, yr, yz, xr = x * y, z * r, x * z, y * r, y * z, x * r
+    out[0, 0], out[0, 1], out[0, 2] = x2 - y2 - z2 + r2, 2.0 * (xy - zr), 2.0 * (xz + yr)
+    out[1, 0], out[1, 1], out[1, 2] = 2.0 * (xy + zr), -x2 + y2 - z2 + r2, 2.0 * (yz - xr)
+    out[2, 0], out[2, 1], out[2, 2] = 2.0 * (xz - yr), 2.0 * (yz + xr), -x2 - y2 + z2 + r2
+
+
+@_jit
+def path_pose(times, poses, quats, rotvecs, s):
+    """:meth:`~elbowroom.ssm.scaling.TaskPath.pose` at task time ``s``: (4, 4).
+
+    ``times`` (N,) with N >= 2, ``poses`` (N, 4, 4), ``quats`` (N - 1, 4) and
+    ``rotvecs`` (N - 1, 3): the path's per-interval start quaternions and Slerp's
+    rotation vectors."""
+    n = times.shape[0]
+    s = min(max(s, times[0]), times[n - 1])
+    i = np.searchsorted(times, s, side="right") - 1
+    i = min(max(i, 0), n - 2)
+    t0, t1 = times[i], times[i + 1]
+    w = (s - t0) / (t1 - t0)
+    if w <= 0.0:
+        return poses[i].copy()
+    if w >= 1.0:
+        return poses[i + 1].copy()
+    out = np.eye(4)
+    _slerp_rows(quats[i], rotvecs[i], w, out)
+    for x in range(3):
+        out[x, 3] = (1.0 - w) * poses[i, x, 3] + w * poses[i + 1, x, 3]
+    return out
+
+
+@_jit
+def ik_at(times, poses, quats, rotvecs, s, geom, alpha, config, lower, upper, ref, has_ref):
+    """The joints at task time ``s`` and arm angle ``alpha`` (``Supervisor._ik``).
+
+    Returns ``(status, q)``: ``status`` -1 where the pose fails the compiled pose
+    check (the caller runs ``Robot.ik_q``'s reference path), else the IK status; ``q``
+    (7,) unwrapped by whole turns towards ``ref`` where ``has_ref``."""
+    pose = path_pose(times, poses, quats, rotvecs, s)
+    status, qt, _ = checked_ik(geom, pose, pose, alpha, config, lower, upper)
+    q = np.empty(7)
+    for j in range(7):
+        q[j] = qt[j]
+    if has_ref:
+        for j in range(7):
+            q[j] = q[j] - 2.0 * np.pi * np.rint((q[j] - ref[j]) / (2.0 * np.pi))
+    return status, q
+
+
+@_jit
+def elbow_plan(
+    times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref, has_ref,
+    ts, alpha, w, t_a, t_p, s_next, rate, rest, veto_tol,
+    humans, radii, r_h, levers, max_acc, eta, v_h, t_r, const,
+    prev_sep, prev_m, radius, r_min, r_max,
+):  # fmt: skip
+    """The poses of the elbow's planned stop, one per entry of ``ts`` (s): 1 where
+    every one keeps the rule (no pair closer than at the pose before while inside
+    ``rest``; no negative margin lower), 0 where one does not or is unreachable, -1
+    where a pose fails the compiled pose check (the caller runs the reference loop).
+    ``prev_sep`` (4, K) and ``prev_m`` (K,): S and the margins at the command."""
+    zeros = np.zeros(7)
+    for t in ts:
+        a_t = alpha + w * (t - 0.5 * t * t / t_a)
+        tp = min(t, t_p)
+        s_t = s_next + (rate * (tp - 0.5 * tp * tp / t_p) if t_p > 0.0 else 0.0)
+        status, q_t = ik_at(
+            times, poses, quats, rotvecs, min(s_t, duration), geom, a_t, config, lower,
+            upper, ref, has_ref,
+        )  # fmt: skip
+        if status < 0:
+            return -1
+        if status == UNREACHABLE:
+            return 0
+        sep_t = separation_arrays(
+            geom, q_t, zeros, zeros, humans, radii, r_h, levers, max_acc, eta, 0.0, v_h, t_r,
+            const,
+        )[0]  # fmt: skip
+        for i in range(4):
+            for k in range(humans.shape[0]):
+                if sep_t[i, k] < prev_sep[i, k] - veto_tol and sep_t[i, k] < rest:
+                    return 0
+        m_t = element_margins(geom, q_t, humans, radius, r_min, r_max)
+        for k in range(m_t.shape[0]):
+            if m_t[k] < 0.0 and m_t[k] < prev_m[k] - veto_tol:
+                return 0
+        prev_sep = sep_t
+        prev_m = m_t
+    return 1
