@@ -69,7 +69,9 @@ def supervised_outputs(scene: int, params: str, steps: int, method: str) -> dict
     out_steps = []
     for k in range(steps):
         obst = sc.obstacles[k]
-        out_steps.append(sup.step(obst if rad is None else ObstacleFrame(obst, radius=rad), k * sc.dt))
+        out_steps.append(
+            sup.step(obst if rad is None else ObstacleFrame(obst, radius=rad), k * sc.dt)
+        )
     out = {c: np.asarray([getattr(r, c) for r in out_steps], dtype=float) for c in COLUMNS}
     out["pair"] = np.asarray([r.pair for r in out_steps], dtype=int)
     out["stop"] = np.asarray([r.stop for r in out_steps], dtype=int)

@@ -1,7 +1,10 @@
 r"""Speed and separation monitoring around the arm-angle avoider: one pure step per cycle.
 
-Size: about 560 lines: the rate choice, the braking plan, the fallbacks of the final
-command and the stop/resume state machine act on one state and stay together.
+Modules: this one holds the cycle (input, rate choice, stop/resume state machine,
+commit); the rate candidates are :mod:`.rates` (:class:`~.rates.RateCheck`), the
+braking plans :mod:`.braking` (:class:`~.braking.BrakingPlan`), the final command's
+fallbacks :mod:`.command` (:class:`~.command.FinalCommand`): each reads this
+supervisor's cycle state and changes none of it.
 
 :class:`Supervisor` follows a task path :math:`T(s)` (:class:`~elbowroom.ssm.scaling.TaskPath`)
 with progress :math:`s` and rate :math:`r = \dot s \in [0, 1]`, and an inner reference
@@ -68,9 +71,9 @@ The arm angle's own motion (:func:`~elbowroom.ssm.separation.separation`'s split
 command's joint velocity against the same pose at the last arm angle) is stopped by
 the elbow's braking, not by the task's: an escaping elbow does not raise S_p for the
 pairs it escapes from. Its stop is planned into the separation rule
-(:meth:`Supervisor._elbow_stop_ok`): the arc a stop from the command takes must not
-bring a pair closer inside its at-rest protective distance, nor lower a negative
-safety-volume margin; and near a person (a pair of the elbow links that could be
+(:meth:`~elbowroom.ssm.braking.BrakingPlan.elbow_stop_ok`): the arc a stop from the
+command takes must not bring a pair closer inside its at-rest protective distance, nor
+lower a negative safety-volume margin; and near a person (a pair of the elbow links that could be
 inside S_p at the next cycle) the elbow moves no faster than it can stop within one
 cycle, because a person who moves turns the direction from the elbow to them, so
 that whatever the next frame shows, the next command can hold the arm angle. Every
@@ -89,18 +92,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._kernels import load
 from ..control.avoider import Avoider
 from ..control.inputs import MAX_RANGE, OBSTACLE_TIMEOUT, InputReader
 from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
-from .parameters import SSMParameters
-from .._kernels import load
 from ..safety.volume import SafetyVolume
-from .scaling import TaskPath, admissible, limited_track, stopping_room
+from .braking import VETO_TOL, BrakingPlan
+from .command import FinalCommand
+from .parameters import SSMParameters
+from .rates import RateCheck
+from .scaling import TaskPath, admissible
 from .separation import (
-    FD_STEP,
-    alpha_stopping_time,
     lever_arms,
     separation,
     separation_compiled,
@@ -112,13 +116,6 @@ __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 RUNNING, BRAKING, HALTED = 0, 1, 2
 #: Bisection steps of the rate: 2^-12 of the rate's reachable interval (< 1e-3 rate).
 BISECTIONS = 12
-#: Most poses at which the elbow's planned stop is checked (one per cycle of the stop,
-#: evenly spread where the stop takes longer): 12 cycles are 0.6 s at 20 Hz, longer
-#: than the stop of the fastest arm-angle rate within the iiwa's speed limits here.
-PLAN_SAMPLES = 12
-#: Bisection steps of a protective stop's braking rate (:meth:`Supervisor._brake_rate`):
-#: 1/64 of the interval between the planned and the full deceleration.
-BRAKE_BISECTIONS = 6
 #: The rate whose separation rule a stopped robot tests for resuming (with
 #: ``resume_delay``): the lowest task speed worth resuming for, 10 % (the rate then
 #: rises by the largest feasible step per cycle, which a one-cycle jump to full speed
@@ -130,29 +127,6 @@ RATE_FLOOR = 1e-3
 #: Smallest rate change per cycle: where the path turns a joint extremely fast per
 #: unit task time, the rate still moves (the joint checks then bind instead).
 D_RATE_MIN = 1e-6
-#: A command that brings a pair inside its protective distance closer by more than
-#: this (m), or a pair from S >= S_p to S < S_p - VETO_TOL, is replaced: far below any
-#: tracker's resolution, above the rounding of a rate chosen at S = S_p exactly.
-VETO_TOL = 1e-9
-#: Fallback arm angles (when the reference's command is outside a limit or unsafe):
-#: this many arm-angle rates within +-ALPHA_RATE_SPAN rad/s of the last one (a joint
-#: moving 2 rad per rad of arm angle changes its speed by 0.1 rad/s per grid step at
-#: ALPHA_RATE_SPAN 1 and 41 points, 0.2 of the 10 rad/s^2 x 0.05 s allowed per cycle).
-ALPHA_GRID = 41
-ALPHA_RATE_SPAN = 1.0
-#: Arm-angle rate offsets (in ALPHA_RATE_SPAN) a free elbow's rate candidate also tries
-#: where the extrapolated arm angle fails the separation rule: points of the fallback
-#: grid (linspace(-1, 1, 41) steps by 0.05), so the command step can find them; small,
-#: because one cycle's arm-angle rate change is bounded by the joint accelerations.
-ESCAPE_RATES = (-0.1, 0.1, -0.25, 0.25)
-#: How much the safety-volume margin is taken to fall per metre the key points move,
-#: for deciding when an elbow counts as near (must be stoppable within a cycle): the
-#: volume's axes move with the key points (1) and its radius profile stretches with the
-#: link lengths. Not a bound: the paper's volume is discontinuous in the joints
-#: (measured: random scene 8, lean parameters, sample 210: 0.212 m -> -0.009 m for a
-#: 5 mrad step, dense sampling of the segment agrees), so the margin rule itself is
-#: evaluated exactly at every command (_margin_ok) and at every pose of a stop plan.
-MARGIN_LIPSCHITZ = 2.0
 
 
 @dataclass(frozen=True)
@@ -266,9 +240,10 @@ class Supervisor:
         self._levers = lever_arms(self.robot)
         self._radii = np.asarray(ssm.link_radii, dtype=float)
         vol = reference.safety
-        self._volume = (
-            (float(vol.r_min), float(vol.r_max)) if type(vol) is SafetyVolume else None
-        )
+        self._volume = (float(vol.r_min), float(vol.r_max)) if type(vol) is SafetyVolume else None
+        self._braking = BrakingPlan(self)
+        self._command = FinalCommand(self)
+        self._rates = RateCheck(self)
         self._warm_up()
         self.reset()
 
@@ -359,77 +334,6 @@ class Supervisor:
             per_joint = self.ssm.braking_share * self.robot.max_acceleration * self.dt / dqds
         return float(min(1.0, np.min(per_joint)))
 
-    def _candidate(self, rate, alpha, d_rate, extra):
-        """Feasibility of ``rate`` (module docstring, step 2): (ok, reason, separation
-        result, joint, predicted command or None where it is not admissible).
-
-        A free elbow (method other than ``"none"``) also tries the arm angles of
-        :data:`ESCAPE_RATES` (arm-angle rates relative to the last one, a subset of the
-        fallback grid of :meth:`_choose`) and the last arm angle held where the
-        extrapolated one fails the separation rule: the rate is feasible when some
-        elbow motion keeps it.
-        """
-        first = self._candidate_at(rate, alpha, d_rate, extra)
-        if first[0] or first[1] != "separation" or not self._free:
-            return first
-        a1, a0 = self._alpha[1], self._alpha[0]
-        escapes = [a1 + self.dt * ((a1 - a0) / self.dt + k * ALPHA_RATE_SPAN) for k in ESCAPE_RATES]
-        # And the arm angle held: the task's motion alone (the elbow's own is the final
-        # command's business, _choose), so that an elbow that must brake does not
-        # stop the task.
-        for a in [*escapes, a1]:
-            res = self._candidate_at(rate, a, d_rate, extra)
-            if res[0]:
-                return res
-        return first
-
-    def _candidate_at(self, rate, alpha, d_rate, extra):
-        """:meth:`_candidate` at one arm angle."""
-        dt = self.dt
-        s_next = min(self._s + rate * dt, self.path.duration)
-        q = self._ik(s_next, alpha)
-        if q is None:
-            return False, "path", None, -1, None
-        ok, why = admissible(self.robot, q, self._q, self._qd, dt)
-        if not ok:
-            if why in ("position", "stopping"):
-                qd = (q - self._q) / dt
-                room = np.minimum(
-                    stopping_room(self.robot, q, qd, dt),
-                    np.minimum(q - self.robot.lower, self.robot.upper - q),
-                )
-                return False, "joint_limit", None, int(np.argmin(room)), None
-            return False, "path", None, -1, None
-        qd = (q - self._q) / dt
-        qd_alpha = self._alpha_part(q, alpha, s_next)
-        sep = self._sep(q, qd, rate, d_rate, extra, qd_alpha)
-        qa = None
-        if rate > 0.0:
-            ahead = min(s_next + rate * rate * dt / (2.0 * d_rate), self.path.duration)
-            qa = self._ik(ahead, alpha)
-            if qa is None:
-                return False, "path", sep, -1, q
-            out = (qa < self.robot.lower) | (qa > self.robot.upper)
-            if out.any():
-                return False, "joint_limit", sep, int(np.argmax(out)), q
-        if not self._sep_ok(sep) or not self._margin_ok(q):
-            return False, "separation", sep, -1, q
-        if rate > 0.0 and self._humans.shape[0]:
-            inside = sep.separation < sep.protective - VETO_TOL
-            m_neg = bool(np.any(self._m_before < 0.0))
-            if np.any(inside) or m_neg:
-                # Inside pairs may move on only where the braking stop's end pose (at the
-                # same arm angle) does not bring them closer either; nor a negative
-                # safety-volume margin lower.
-                end = self._sep(qa, np.zeros(7), 0.0, d_rate, extra)
-                if np.any(inside & (end.separation < self._before.separation - VETO_TOL)):
-                    return False, "separation", sep, -1, q
-                if m_neg and not self._margin_ok(qa):
-                    return False, "separation", sep, -1, q
-        if not self._elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep):
-            return False, "separation", sep, -1, q
-        return True, "", sep, -1, q
-
     def _alpha_part(self, q, alpha, s_next) -> np.ndarray:
         """The arm-angle part of the command's joint velocity (separation's split), rad/s:
         ``q`` against the same pose at the last command's arm angle. Shape (7,)."""
@@ -469,111 +373,6 @@ class Supervisor:
         after = self._margins(q)
         return not bool(np.any((after < 0.0) & (after < self._m_before - VETO_TOL)))
 
-    def _elbow_stop_ok(self, q, alpha, s_next, rate, d_rate, extra, qd_alpha, after) -> bool:
-        r"""The elbow's planned stop from the command ``q`` (arm angle ``alpha``, arm-angle
-        part ``qd_alpha`` of its velocity) keeps the separation rule: the elbow braking
-        at constant deceleration over :math:`T_\alpha` (separation's elbow stopping
-        time) turns the arm angle on by :math:`w T_\alpha / 2` while the path stops;
-        at every cycle of the stop (at most :data:`PLAN_SAMPLES` poses) a pair that
-        gets closer must stay outside its at-rest protective distance plus the
-        person's approach during the stop, and no negative safety-volume margin may
-        fall. The actual braking (``"vetoed"``: the admissible arm angle nearest the
-        last one) is at least as fast, so it stops on a prefix of this arc.
-
-        The plan holds for the elements as they are; a person who moves turns the
-        direction from the elbow to them (by up to :math:`v_h \Delta t / d` per cycle at
-        axis distance :math:`d`, any direction when they touch the link). So where a
-        pair of the elbow links could be inside its protective distance at the next
-        cycle (``after``: S and S_p at the command; the person and the elbow each
-        moving one cycle on), or a safety-volume margin negative, the elbow must be
-        able to stop within one cycle (:math:`T_\alpha \le \Delta t`; with the task at
-        rest, on the joints' whole acceleration limits): whatever the next frame shows,
-        the next command can hold the arm angle."""
-        if not self._free or not self._humans.shape[0] or not np.any(qd_alpha != 0.0):
-            return True
-        dt = self.dt
-        w = (alpha - self._alpha[1]) / dt
-        t_a = alpha_stopping_time(self.robot, qd_alpha, self.ssm.braking_share)
-        if not math.isfinite(t_a):
-            return False
-        p = self.ssm
-        rest = p.human_speed * (p.reaction_time + t_a) + p.intrusion + p.human_uncertainty
-        rest += p.robot_uncertainty
-        # Cheap bound first: no point of the two elbow links moves further than the
-        # elbow along its arc (the shoulder and the wrist stay), |w| rho T/2.
-        h = FD_STEP
-        elbow = _k.key_points(self.robot.geometry, np.stack([q + h * qd_alpha, q - h * qd_alpha]))
-        v_elbow = float(np.linalg.norm(elbow[0, 1] - elbow[1, 1])) / (2.0 * h)
-        arc = 0.5 * t_a * v_elbow
-        sep_now = after
-        m_now = self._margins(q)
-        t_p = rate / d_rate * dt if rate > 0.0 else 0.0
-        if np.min(sep_now.separation[1:3]) - arc >= rest:
-            # No pair within the arc's reach; the margin (discontinuous in the joints)
-            # at the stop's end pose still may not be negative and lower.
-            s_end = min(s_next + 0.5 * rate * t_p, self.path.duration)
-            q_end = self._ik(s_end, alpha + 0.5 * w * t_a)
-            if q_end is None:
-                return False
-            m_end = self._margins(q_end)
-            return not bool(np.any((m_end < 0.0) & (m_end < m_now - VETO_TOL)))
-        reach = (p.human_speed + v_elbow) * dt  # one cycle of the person and the elbow
-        near = np.any(after.separation[1:3] - reach < after.protective[1:3]) or np.any(
-            m_now - MARGIN_LIPSCHITZ * reach < 0.0
-        )
-        if near:
-            # With the task at rest (this cycle and the last) the elbow's one-cycle
-            # stop may use the joints' whole acceleration limits, else what the
-            # task's stop leaves (separation's T_alpha).
-            resting = rate == 0.0 and self._rate == 0.0
-            t_hold = float(np.max(np.abs(qd_alpha) / self.robot.max_acceleration))
-            if (t_hold if resting else t_a) > dt * (1.0 + 1e-9):
-                return False
-        # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
-        # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.
-        n = min(max(1, math.ceil(t_a / dt)), PLAN_SAMPLES)
-        prev_sep, prev_m = sep_now, m_now
-        for t in np.linspace(t_a / n, t_a, n):
-            a_t = alpha + w * (t - 0.5 * t * t / t_a)
-            tp = min(t, t_p)
-            s_t = s_next + (rate * (tp - 0.5 * tp * tp / t_p) if t_p > 0.0 else 0.0)
-            q_t = self._ik(min(s_t, self.path.duration), a_t)
-            if q_t is None:
-                return False
-            sep_t = self._sep(q_t, self._zeros, 0.0, d_rate, extra)
-            closer = sep_t.separation < prev_sep.separation - VETO_TOL
-            if np.any(closer & (sep_t.separation < rest)):
-                return False
-            m_t = self._margins(q_t)
-            if np.any((m_t < 0.0) & (m_t < prev_m - VETO_TOL)):
-                return False
-            prev_sep, prev_m = sep_t, m_t
-        return True
-
-    def _brake_rate(self, r_lo: float, d_rate: float, alpha: float) -> float:
-        """The rate of a protective stop's cycle: the lowest rate down to
-        ``rate - d_rate / braking_share`` (the joints' whole acceleration limits, not
-        the share the planned rate changes use) whose command at ``alpha`` is within
-        every joint limit, else ``r_lo``; :data:`BRAKE_BISECTIONS` steps."""
-        if r_lo <= 0.0:
-            return 0.0
-        floor = max(0.0, self._rate - d_rate / self.ssm.braking_share)
-
-        def fits(rate):
-            q = self._ik(min(self._s + rate * self.dt, self.path.duration), alpha)
-            return q is not None and admissible(self.robot, q, self._q, self._qd, self.dt)[0]
-
-        if fits(floor):
-            return floor
-        lo, hi = floor, r_lo
-        for _ in range(BRAKE_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if fits(mid):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
     def _sep_ok(self, after) -> bool:
         """The separation rule of a command (module docstring, step 2): no pair enters
         its protective distance, and no pair inside it gets closer (S against the last
@@ -605,12 +404,12 @@ class Supervisor:
         stop_wanted = stale and self._n > 0
         self._before = self._sep(self._q, self._qd, self._rate, d_rate, extra, self._qd_alpha)
         self._m_before = self._margins(self._q) if self._humans.shape[0] else np.empty(0)
-        ok_lo, why_lo, sep_lo, j_lo, _ = self._candidate(r_lo, alpha, d_rate, extra)
+        ok_lo, why_lo, sep_lo, j_lo, _ = self._rates.check(r_lo, alpha, d_rate, extra)
         if self._stop != RUNNING:
             clear = sep_lo is not None and sep_lo.slack >= self.ssm.resume_margin
             if not clear and ok_lo:
                 # Or: moving on at the rate a resume takes keeps the separation rule.
-                clear = self._candidate(min(r_lo + d_rate, RESUME_RATE), alpha, d_rate, extra)[0]
+                clear = self._rates.check(min(r_lo + d_rate, RESUME_RATE), alpha, d_rate, extra)[0]
             if clear and not stale:
                 if self._clear_since is None:
                     self._clear_since = now
@@ -620,30 +419,30 @@ class Supervisor:
             else:
                 self._clear_since = None
         if self._stop != RUNNING or stop_wanted:
-            rate = self._brake_rate(r_lo, d_rate, alpha)
+            rate = self._braking.brake_rate(r_lo, d_rate, alpha)
             if self._stop == RUNNING:
                 self._stop = BRAKING
         elif not ok_lo and why_lo == "separation":
-            rate = self._brake_rate(r_lo, d_rate, alpha)
+            rate = self._braking.brake_rate(r_lo, d_rate, alpha)
             self._stop = BRAKING
         elif not ok_lo:
             rate = r_lo  # the path's limits: brake as fast as allowed
             flags.append("joint_limit" if why_lo == "joint_limit" else "path_limited")
             limit_joint = j_lo
         else:
-            ok_hi, why_hi, _, j_hi, _ = self._candidate(r_hi, alpha, d_rate, extra)
+            ok_hi, why_hi, _, j_hi, _ = self._rates.check(r_hi, alpha, d_rate, extra)
             if ok_hi:
                 rate = r_hi
             else:
                 lo, hi = r_lo, r_hi
                 for _ in range(BISECTIONS):
                     mid = 0.5 * (lo + hi)
-                    if self._candidate(mid, alpha, d_rate, extra)[0]:
+                    if self._rates.check(mid, alpha, d_rate, extra)[0]:
                         lo = mid
                     else:
                         hi = mid
                 rate = lo
-                if rate < RATE_FLOOR and self._candidate(0.0, alpha, d_rate, extra)[0]:
+                if rate < RATE_FLOOR and self._rates.check(0.0, alpha, d_rate, extra)[0]:
                     rate = 0.0  # no creeping towards a limit at vanishing rates
                 flags.append(
                     {"separation": "slowed", "joint_limit": "joint_limit"}.get(
@@ -658,7 +457,7 @@ class Supervisor:
         if s_next >= self.path.duration and rate > 0.0:
             flags.append("task_done")
         ref = self.reference.step(self.path.pose(s_next), obstacles, now)
-        q, how = self._choose(
+        q, how = self._command.choose(
             np.asarray(ref.q, dtype=float), bool(ref.ok), s_next, rate, d_rate, extra
         )
         if not ref.ok:
@@ -688,89 +487,6 @@ class Supervisor:
             self._zeros if qd_alpha is None else qd_alpha, self._humans, self.ssm,
             self._radii, self._r_k, self._levers, self.robot.max_acceleration, t_stop,
         )  # fmt: skip
-
-    def _choose(self, q_ref, ref_ok, s_next, rate, d_rate, extra) -> tuple[np.ndarray, str]:
-        """The final command and how it was found ("" for the reference's own).
-
-        Candidates, in order (the first admissible and safe one is taken):
-
-        1. the reference's command;
-        2. ``"limited"``: the pose at ``s_next`` at the arm angle nearest the
-           reference's among :data:`ALPHA_GRID` arm angles around the one the last
-           two commands extrapolate to (arm-angle rates within +-ALPHA_RATE_SPAN of
-           the last one), so the flange stays on its path;
-        3. ``"vetoed"``: the same grid, the arm angle nearest the last one (the elbow
-           brakes), allowed to enter S < S_p but not to bring a pair that is inside
-           closer; if none is, the admissible one nearest the last arm angle;
-        4. ``"off_path"``: every joint braking at its acceleration limit.
-
-        Safe: the robot's motion does not take it from S >= S_p to S < S_p (against
-        the current elements; 1, 2), and no pair that is inside its protective
-        distance at the command got there by the robot moving closer (1-3).
-        """
-        dt = self.dt
-        before = self._before  # the last command against the current elements
-
-        def safe(q, entering_ok, alpha):
-            if not self._humans.shape[0]:
-                return True
-            qd_alpha = self._alpha_part(q, alpha, s_next)
-            after = self._sep(q, (q - self._q) / dt, rate, d_rate, extra, qd_alpha)
-            if not entering_ok:
-                if not self._sep_ok(after):
-                    return False
-            else:
-                inside = after.separation < after.protective - VETO_TOL
-                closer = after.separation < before.separation - VETO_TOL
-                if np.any(inside & closer):
-                    return False
-            return self._margin_ok(q) and self._elbow_stop_ok(
-                q, alpha, s_next, rate, d_rate, extra, qd_alpha, after
-            )
-
-        if (
-            ref_ok
-            and admissible(self.robot, q_ref, self._q, self._qd, dt)[0]
-            and safe(q_ref, False, float(self.robot.arm_angle(q_ref)))
-        ):
-            return q_ref, ""
-        a1, a0 = self._alpha[1], self._alpha[0]
-        # (Not ``rate``: safe() reads the task rate of this cycle from the closure.)
-        w_alpha = (a1 - a0) / dt
-        grid = a1 + dt * (w_alpha + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
-        goal = float(self.robot.arm_angle(q_ref)) if ref_ok else a1
-        # Also the arm angle held (the elbow at rest) and the reference's, if in range.
-        grid = np.append(grid, [a1, min(max(goal, grid[0]), grid[-1])])
-        # Lazily, nearest first: the IK and admissibility of a grid point only when the
-        # search reaches it (the same choice as evaluating the whole grid first).
-        grid = [float(a) for a in grid]
-        cache: dict[int, np.ndarray | None] = {}
-
-        def admissible_q(i):
-            if i not in cache:
-                q = self._ik(s_next, grid[i])
-                ok = q is not None and admissible(self.robot, q, self._q, self._qd, dt)[0]
-                cache[i] = q if ok else None
-            return cache[i]
-
-        order = range(len(grid))
-        if ref_ok:
-            for i in sorted(order, key=lambda i: abs(grid[i] - goal)):
-                q = admissible_q(i)
-                if q is not None and safe(q, False, grid[i]):
-                    return q, "limited"
-        nearest = None
-        for i in sorted(order, key=lambda i: abs(grid[i] - a1)):
-            q = admissible_q(i)
-            if q is None:
-                continue
-            if nearest is None:
-                nearest = q
-            if safe(q, True, grid[i]):
-                return q, "vetoed"
-        if nearest is not None:
-            return nearest, "vetoed"
-        return limited_track(self.robot, self._q, self._q, self._qd, dt), "off_path"
 
     def _first(self, obstacles, now, flags, extra) -> SupervisorStep:
         s = self.path.start
