@@ -13,6 +13,7 @@ kernel                      reference
 :func:`path_pose`           :meth:`elbowroom.ssm.scaling.TaskPath.pose`
 :func:`ik_at`               ``Supervisor._ik`` (the path's pose, ``Robot.ik_q``,
                             unwrapped towards the last command)
+:func:`elbow_speed`         the elbow's speed in ``BrakingPlan.elbow_stop_ok``
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -198,6 +199,22 @@ def separation_arrays(
                 worst = i * n_k + k
                 slack = d
     return sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, slack
+
+
+@_jit
+def elbow_speed(geom, q, qd_alpha):
+    """Speed of the elbow under the joint velocity ``qd_alpha`` (central differences of
+    its position, as ``BrakingPlan.elbow_stop_ok``), m/s."""
+    hi = np.empty(7)
+    lo = np.empty(7)
+    for j in range(7):
+        step = FD_STEP * qd_alpha[j]
+        hi[j] = q[j] + step
+        lo[j] = q[j] - step
+    a = key_points(geom, hi)[1]
+    b = key_points(geom, lo)[1]
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz) / (2.0 * FD_STEP)
 
 
 @_jit

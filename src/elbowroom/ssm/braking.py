@@ -91,9 +91,12 @@ class BrakingPlan:
         rest += p.robot_uncertainty
         # Cheap bound first: no point of the two elbow links moves further than the
         # elbow along its arc (the shoulder and the wrist stay), |w| rho T/2.
-        h = FD_STEP
-        elbow = _k.key_points(sup.robot.geometry, np.stack([q + h * qd_alpha, q - h * qd_alpha]))
-        v_elbow = float(np.linalg.norm(elbow[0, 1] - elbow[1, 1])) / (2.0 * h)
+        if sup._kern is not None:
+            v_elbow = sup._kern.elbow_speed(sup.robot.geometry, q, qd_alpha)
+        else:
+            h = FD_STEP
+            kp = _k.key_points(sup.robot.geometry, np.stack([q + h * qd_alpha, q - h * qd_alpha]))
+            v_elbow = float(np.linalg.norm(kp[0, 1] - kp[1, 1])) / (2.0 * h)
         arc = 0.5 * t_a * v_elbow
         sep_now = after
         m_now = sup._margins(q)
@@ -122,8 +125,23 @@ class BrakingPlan:
         # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
         # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.
         n = min(max(1, math.ceil(t_a / dt)), PLAN_SAMPLES)
+        ts = np.linspace(t_a / n, t_a, n)
+        if sup._path_arrays is not None and sup._volume is not None and extra is sup._extra:
+            # Compiled, the same loop (-1: a pose the compiled pose check refuses).
+            robot, ref = sup.robot, sup._q
+            ok = sup._kern.elbow_plan(
+                *sup._path_arrays, sup.path.duration, robot.geometry, sup.config, robot.lower,
+                robot.upper, sup._zeros if ref is None else ref, ref is not None, ts,
+                float(alpha), float(w), float(t_a), float(t_p), float(s_next), float(rate),
+                float(rest), VETO_TOL, sup._humans, sup._radii, sup._r_k, sup._levers,
+                robot.max_acceleration, p.braking_share, p.human_speed, p.reaction_time,
+                p.intrusion + p.human_uncertainty + p.robot_uncertainty,
+                np.ascontiguousarray(sep_now.separation), m_now, sup._extra, *sup._volume,
+            )  # fmt: skip
+            if ok >= 0:
+                return bool(ok)
         prev_sep, prev_m = sep_now, m_now
-        for t in np.linspace(t_a / n, t_a, n):
+        for t in ts:
             a_t = alpha + w * (t - 0.5 * t * t / t_a)
             tp = min(t, t_p)
             s_t = s_next + (rate * (tp - 0.5 * tp * tp / t_p) if t_p > 0.0 else 0.0)

@@ -84,8 +84,13 @@ class TaskPath:
         if self._slerp is not None:
             # Per interval: the start's quaternion (x, y, z, w) and Slerp's rotation vector
             # to the end, as plain floats for pose()'s closed form.
-            self._quat = self._rot.as_quat()[:-1].tolist()
-            self._rotvec = np.asarray(self._slerp.rotvecs, dtype=float).tolist()
+            quat = np.ascontiguousarray(self._rot.as_quat()[:-1], dtype=float)
+            rotvec = np.ascontiguousarray(self._slerp.rotvecs, dtype=float)
+            self._quat, self._rotvec = quat.tolist(), rotvec.tolist()
+            #: The same as arrays, for the compiled path_pose (elbowroom._kernels.fastssm).
+            self.arrays = (np.ascontiguousarray(t), np.ascontiguousarray(self.poses), quat, rotvec)
+        else:
+            self.arrays = None
 
     @classmethod
     def from_scenario(cls, scenario) -> TaskPath:

@@ -241,6 +241,14 @@ class Supervisor:
         self._radii = np.asarray(ssm.link_radii, dtype=float)
         vol = reference.safety
         self._volume = (float(vol.r_min), float(vol.r_max)) if type(vol) is SafetyVolume else None
+        # The compiled path pose + IK (ik_at) where the path interpolates and the IK
+        # needs no tool transform (Robot.ik_q's compiled single-pose path then takes the
+        # pose itself as the flange's).
+        self._path_arrays = (
+            path.arrays
+            if self._kern is not None and path.arrays is not None and self.robot._tool_inv is None
+            else None
+        )
         self._braking = BrakingPlan(self)
         self._command = FinalCommand(self)
         self._rates = RateCheck(self)
@@ -260,6 +268,13 @@ class Supervisor:
             self._kern, self.robot.geometry, q, z, z, humans, self.ssm, self._radii,
             np.zeros(1), self._levers, self.robot.max_acceleration, 0.0,
         )  # fmt: skip
+        self._kern.elbow_speed(self.robot.geometry, q, z)
+        if self._path_arrays is not None:
+            s0 = self.path.start
+            self._kern.ik_at(
+                *self._path_arrays, s0, self.robot.geometry, 0.0, self.config,
+                self.robot.lower, self.robot.upper, q, True,
+            )  # fmt: skip
         if self._volume is not None:
             self._kern.element_margins(self.robot.geometry, q, humans, np.zeros(1), *self._volume)
         admissible(self.robot, q, q, z, self.dt)
@@ -313,6 +328,17 @@ class Supervisor:
         key = (s, alpha)
         if key in self._ik_cache:
             return self._ik_cache[key]
+        if self._path_arrays is not None and isinstance(alpha, float):
+            ref = self._q
+            robot = self.robot
+            status, q = self._kern.ik_at(
+                *self._path_arrays, float(s), robot.geometry, alpha, self.config, robot.lower,
+                robot.upper, self._zeros if ref is None else ref, ref is not None,
+            )  # fmt: skip
+            if status >= 0:
+                out = None if status == _k.IKStatus.UNREACHABLE else q
+                self._ik_cache[key] = out
+                return out
         pose = self._pose_cache.get(s)
         if pose is None:
             pose = self._pose_cache[s] = self.path.pose(s)
