@@ -2,11 +2,15 @@
 
 Usage: ``python benchmarks/ssm_step_timing.py [N_SCENARIOS] [METHOD] [--profile]``
 (default 3 scenarios of ``evaluate --ssm``'s seed 0, method ``exact``, default SSM
-parameters). Every ``Supervisor.step`` is timed with ``perf_counter_ns``; in the same
-loop, before each step, ssik's seeded IK (``iiwa7_ik``, ``max_solutions=1``, seeded
-with the previous command) solves the flange pose of the previous command, so both
-run under the same load. Prints median, p90, p99 and max of both and the issue's
-target (issue 13: the supervised exact step's p99 <= 60x ssik's median). With
+parameters). Every ``Supervisor.step`` is timed with ``perf_counter_ns`` (wall) and
+``thread_time_ns`` (this thread's CPU time: without the time the scheduler gives other
+processes, which on a loaded machine puts 4 ms ticks into any percentile above the
+share of preempted calls); in the same loop, before each step, ssik's seeded IK
+(``iiwa7_ik``, ``max_solutions=1``, seeded with the previous command) solves the flange
+pose of the previous command, so both run under the same load. Also timed: the
+avoider's own step inside the supervised one (the reference, not the supervisor's
+work). Prints median, p90, p99 and max and the issue's target (issue 13: the
+supervised exact step's p99 <= 60x ssik's median), for wall and CPU time. With
 ``--profile``: cProfile's top functions by cumulative time (not timed).
 """
 
@@ -76,32 +80,56 @@ def main(argv: list[str]) -> int:
 
         prof = cProfile.Profile()
         prof.enable()
-    t_step: list[int] = []
-    t_ik: list[int] = []
+    wall, cpu = time.perf_counter_ns, time.thread_time_ns
+    t_step: dict[str, list[int]] = {"wall": [], "cpu": []}
+    t_ik: dict[str, list[int]] = {"wall": [], "cpu": []}
+    t_ref: dict[str, list[int]] = {"wall": [], "cpu": []}
     for sc in scenes:
         sup = _supervisor(sc, method, params)
+        inner = sup.reference.step
+        spent = [0, 0]
+
+        def timed_reference(*args, _inner=inner, _spent=spent, **kwargs):
+            w0, c0 = wall(), cpu()
+            out = _inner(*args, **kwargs)
+            _spent[0] += wall() - w0
+            _spent[1] += cpu() - c0
+            return out
+
+        sup.reference.step = timed_reference
         q_prev = None
         for k, frame in _frames(sc):
             if man is not None and q_prev is not None:
                 pose = sc.robot.fk(q_prev)
-                t0 = time.perf_counter_ns()
+                w0, c0 = wall(), cpu()
                 man.solve(pose, max_solutions=1, q_seed=q_prev)
-                t_ik.append(time.perf_counter_ns() - t0)
-            t0 = time.perf_counter_ns()
+                t_ik["cpu"].append(cpu() - c0)
+                t_ik["wall"].append(wall() - w0)
+            spent[0] = spent[1] = 0
+            w0, c0 = wall(), cpu()
             res = sup.step(frame, k * sc.dt)
-            t_step.append(time.perf_counter_ns() - t0)
+            t_step["cpu"].append(cpu() - c0)
+            t_step["wall"].append(wall() - w0)
+            t_ref["wall"].append(spent[0])
+            t_ref["cpu"].append(spent[1])
             q_prev = res.q
     if profile:
         prof.disable()
         pstats.Stats(prof).sort_stats("cumulative").print_stats(25)
         return 0
     print(f"{n} scenarios (evaluate --ssm, seed 0), {method}+ssm, default parameters")
-    print(f"supervised step: {_stats(t_step)}")
-    if man is not None:
-        print(f"ssik seeded IK, same loop: {_stats(t_ik)}")
-        ratio = np.percentile(t_step, 99) / np.median(t_ik)
-        print(f"step p99 / ssik median: {ratio:.0f} (target <= {TARGET_RATIO:.0f}:"
-              f" {'met' if ratio <= TARGET_RATIO else 'NOT met'})")  # fmt: skip
+    for clock in ("wall", "cpu"):
+        print(f"[{clock}] supervised step: {_stats(t_step[clock])}")
+        own = np.subtract(t_step[clock], t_ref[clock])
+        print(f"[{clock}]   of it the avoider's step: {_stats(t_ref[clock])}")
+        print(f"[{clock}]   the rest (the supervisor's own): {_stats(own)}")
+        if man is not None:
+            print(f"[{clock}] ssik seeded IK, same loop: {_stats(t_ik[clock])}")
+            base = np.median(t_ik[clock])
+            ratio = np.percentile(t_step[clock], 99) / base
+            print(f"[{clock}] step p99 / ssik median: {ratio:.0f} (target <= {TARGET_RATIO:.0f}:"
+                  f" {'met' if ratio <= TARGET_RATIO else 'NOT met'}); median / ssik median:"
+                  f" {np.median(t_step[clock]) / base:.0f}")  # fmt: skip
     return 0
 
 

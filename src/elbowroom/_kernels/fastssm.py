@@ -13,6 +13,7 @@ kernel                      reference
 :func:`path_pose`           :meth:`elbowroom.ssm.scaling.TaskPath.pose`
 :func:`ik_at`               ``Supervisor._ik`` (the path's pose, ``Robot.ik_q``,
                             unwrapped towards the last command)
+:func:`arm_angle_yx`        :func:`elbowroom.kinematics.closed_form.arm_angle` (one q)
 :func:`elbow_speed`         the elbow's speed in ``BrakingPlan.elbow_stop_ok``
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
@@ -34,7 +35,7 @@ import math
 
 import numpy as np
 
-from ..kinematics._ik_core import UNREACHABLE
+from ..kinematics._ik_core import SINGULAR_TOL, UNREACHABLE
 from ..ssm.scaling import LIMIT_TOL, SMALL_ANGLE
 from ..ssm.separation import COINCIDENT, FD_STEP, STILL
 from ._jit import make_jit
@@ -199,6 +200,36 @@ def separation_arrays(
                 worst = i * n_k + k
                 slack = d
     return sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, slack
+
+
+@_jit
+def arm_angle_yx(geom, q):
+    """The two arguments ``(y, x)`` of the arctangent that is
+    :func:`~elbowroom.kinematics.closed_form.arm_angle` of one joint vector (the same
+    operations: the reference direction, the elbow's component normal to the
+    shoulder-wrist axis). The caller takes ``np.arctan2(y, x)``: numpy's arctangent
+    rounds differently from the C library's in the last bit (measured: 7 % of random
+    joint vectors), and the arm angle is the supervisor's state."""
+    kp = key_points(geom, q)
+    x0, x1, x2 = kp[2, 0] - kp[0, 0], kp[2, 1] - kp[0, 1], kp[2, 2] - kp[0, 2]
+    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    u0, u1, u2 = x0 / nx, x1 / nx, x2 / nx
+    # _reference_direction
+    v0, v1, v2 = -u2 * u0, -u2 * u1, -u2 * u2
+    v2 += 1.0
+    n0 = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if n0 < SINGULAR_TOL:
+        v0, v1, v2 = -u0 * u0, -u0 * u1, -u0 * u2
+        v0 += 1.0
+    nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    v0, v1, v2 = v0 / nv, v1 / nv, v2 / nv
+    e0, e1, e2 = kp[1, 0] - kp[0, 0], kp[1, 1] - kp[0, 1], kp[1, 2] - kp[0, 2]
+    eu = e0 * u0 + e1 * u1 + e2 * u2
+    e0, e1, e2 = e0 - eu * u0, e1 - eu * u1, e2 - eu * u2
+    c0, c1, c2 = v1 * e2 - v2 * e1, v2 * e0 - v0 * e2, v0 * e1 - v1 * e0
+    y = c0 * u0 + c1 * u1 + c2 * u2
+    xx = v0 * e0 + v1 * e1 + v2 * e2
+    return y, xx
 
 
 @_jit

@@ -77,17 +77,18 @@ class FinalCommand:
                 q, alpha, s_next, rate, d_rate, extra, qd_alpha, after
             )
 
+        a_ref = sup._arm_angle(q_ref) if ref_ok else None
         if (
             ref_ok
             and admissible(sup.robot, q_ref, sup._q, sup._qd, dt)[0]
-            and safe(q_ref, False, float(sup.robot.arm_angle(q_ref)))
+            and safe(q_ref, False, a_ref)
         ):
             return q_ref, ""
         a1, a0 = sup._alpha[1], sup._alpha[0]
         # (Not ``rate``: safe() reads the task rate of this cycle from the closure.)
         w_alpha = (a1 - a0) / dt
         grid = a1 + dt * (w_alpha + ALPHA_RATE_SPAN * np.linspace(-1.0, 1.0, ALPHA_GRID))
-        goal = float(sup.robot.arm_angle(q_ref)) if ref_ok else a1
+        goal = a_ref if ref_ok else a1
         # Also the arm angle held (the elbow at rest) and the reference's, if in range.
         grid = np.append(grid, [a1, min(max(goal, grid[0]), grid[-1])])
         # Lazily, nearest first: the IK and admissibility of a grid point only when the

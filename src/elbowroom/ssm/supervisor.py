@@ -269,6 +269,7 @@ class Supervisor:
             np.zeros(1), self._levers, self.robot.max_acceleration, 0.0,
         )  # fmt: skip
         self._kern.elbow_speed(self.robot.geometry, q, z)
+        self._kern.arm_angle_yx(self.robot.geometry, q)
         if self._path_arrays is not None:
             s0 = self.path.start
             self._kern.ik_at(
@@ -346,6 +347,14 @@ class Supervisor:
         out = None if status == _k.IKStatus.UNREACHABLE else _unwrap(np.array(q), self._q)
         self._ik_cache[key] = out
         return out
+
+    def _arm_angle(self, q) -> float:
+        """``Robot.arm_angle`` of one joint vector, rad (compiled where numba is: the
+        same operations, numpy's arctangent; bitwise equal)."""
+        if self._kern is None or type(q) is not np.ndarray or q.shape != (7,):
+            return float(self.robot.arm_angle(q))
+        y, x = self._kern.arm_angle_yx(self.robot.geometry, q)
+        return float(np.arctan2(y, x))
 
     def _rate_step(self, alpha: float) -> float:
         """Largest rate change per cycle within ``braking_share`` of the acceleration limits."""
@@ -519,7 +528,7 @@ class Supervisor:
         ref = self.reference.step(self.path.pose(s), obstacles, now)
         q = np.asarray(ref.q, dtype=float)
         self._q = q
-        a = float(self.robot.arm_angle(q))
+        a = self._arm_angle(q)
         self._alpha = (a, a)
         q_next = self._ik(min(s + self.dt, self.path.duration), a)
         qd = np.zeros(7) if q_next is None else self.initial_rate * (q_next - q) / self.dt
@@ -545,7 +554,7 @@ class Supervisor:
 
     def _commit(self, q, s_next, rate, now, flags, extra, good, limit_joint, ref):
         qd = (q - self._q) / self.dt
-        alpha = float(self.robot.arm_angle(q))
+        alpha = self._arm_angle(q)
         # Braking off the path: no pose to split at, all of it counts as task motion.
         qd_alpha = np.zeros(7) if "off_path" in flags else self._alpha_part(q, alpha, s_next)
         sep = self._sep(q, qd, rate, self._d_rate, extra, qd_alpha)
