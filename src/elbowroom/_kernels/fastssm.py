@@ -15,6 +15,8 @@ kernel                      reference
                             unwrapped towards the last command)
 :func:`arm_angle_yx`        :func:`elbowroom.kinematics.closed_form.arm_angle` (one q)
 :func:`elbow_speed`         the elbow's speed in ``BrakingPlan.elbow_stop_ok``
+:func:`separation_rule`     ``Supervisor._sep_ok``
+:func:`margin_rule`         ``Supervisor._margin_ok``
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -246,6 +248,29 @@ def elbow_speed(geom, q, qd_alpha):
     b = key_points(geom, lo)[1]
     dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz) / (2.0 * FD_STEP)
+
+
+@_jit
+def separation_rule(sep, s_p, sep_before, s_p_before, tol):
+    """No pair enters its protective distance (S_p, (4, K) arrays), and no pair inside
+    it gets closer than before (``Supervisor._sep_ok``)."""
+    for i in range(sep.shape[0]):
+        for k in range(sep.shape[1]):
+            inside = sep[i, k] < s_p[i, k] - tol
+            entering = sep_before[i, k] >= s_p_before[i, k]
+            closer = sep[i, k] < sep_before[i, k] - tol
+            if inside and (entering or closer):
+                return False
+    return True
+
+
+@_jit
+def margin_rule(m, m_before, tol):
+    """No negative margin (K,) lower than before (``Supervisor._margin_ok``)."""
+    for k in range(m.shape[0]):
+        if m[k] < 0.0 and m[k] < m_before[k] - tol:
+            return False
+    return True
 
 
 @_jit

@@ -270,12 +270,26 @@ class Supervisor:
         )  # fmt: skip
         self._kern.elbow_speed(self.robot.geometry, q, z)
         self._kern.arm_angle_yx(self.robot.geometry, q)
+        res = separation(self.robot, q, z, humans, self.ssm, backend="numba")
+        self._kern.separation_rule(
+            res.separation, res.protective, res.separation, res.protective, VETO_TOL
+        )
+        self._kern.margin_rule(np.zeros(1), np.zeros(1), VETO_TOL)
         if self._path_arrays is not None:
-            s0 = self.path.start
+            s0, robot, p = self.path.start, self.robot, self.ssm
             self._kern.ik_at(
-                *self._path_arrays, s0, self.robot.geometry, 0.0, self.config,
-                self.robot.lower, self.robot.upper, q, True,
+                *self._path_arrays, s0, robot.geometry, 0.0, self.config, robot.lower,
+                robot.upper, q, True,
             )  # fmt: skip
+            if self._volume is not None:  # the elbow plan's argument types (braking.py)
+                one = np.zeros(1)
+                self._kern.elbow_plan(
+                    *self._path_arrays, self.path.duration, robot.geometry, self.config,
+                    robot.lower, robot.upper, q, True, np.ones(1), 0.0, 0.0, 1.0, 0.0, s0,
+                    0.0, 0.0, VETO_TOL, humans, self._radii, one, self._levers,
+                    robot.max_acceleration, p.braking_share, p.human_speed, p.reaction_time,
+                    0.0, np.zeros((4, 1)), one, one, *self._volume,
+                )  # fmt: skip
         if self._volume is not None:
             self._kern.element_margins(self.robot.geometry, q, humans, np.zeros(1), *self._volume)
         admissible(self.robot, q, q, z, self.dt)
@@ -406,6 +420,8 @@ class Supervisor:
         if not self._humans.shape[0]:
             return True
         after = self._margins(q)
+        if self._kern is not None:
+            return self._kern.margin_rule(after, self._m_before, VETO_TOL)
         return not bool(np.any((after < 0.0) & (after < self._m_before - VETO_TOL)))
 
     def _sep_ok(self, after) -> bool:
@@ -415,6 +431,11 @@ class Supervisor:
         if not self._humans.shape[0]:
             return True
         before = self._before
+        if self._kern is not None:
+            return self._kern.separation_rule(
+                after.separation, after.protective, before.separation, before.protective,
+                VETO_TOL,
+            )  # fmt: skip
         inside = after.separation < after.protective - VETO_TOL
         entering = before.separation >= before.protective
         closer = after.separation < before.separation - VETO_TOL
