@@ -17,6 +17,8 @@ kernel                      reference
 :func:`elbow_speed`         the elbow's speed in ``BrakingPlan.elbow_stop_ok``
 :func:`separation_rule`     ``Supervisor._sep_ok``
 :func:`margin_rule`         ``Supervisor._margin_ok``
+:func:`grid_commands`       ``FinalCommand.choose``'s fallback grid: :func:`ik_at`
+                            and :func:`admissible_code` at every arm angle
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -383,6 +385,31 @@ def ik_at(times, poses, quats, rotvecs, s, geom, alpha, config, lower, upper, re
         for j in range(7):
             q[j] = q[j] - 2.0 * np.pi * np.rint((q[j] - ref[j]) / (2.0 * np.pi))
     return status, q
+
+
+@_jit
+def grid_commands(
+    times, poses, quats, rotvecs, s, geom, alphas, config, lower, upper, ref, has_ref,
+    q_prev, qd_prev, dt, max_speed, max_acc,
+):  # fmt: skip
+    """:func:`ik_at` at task time ``s`` for every arm angle of ``alphas`` (n,), and
+    :func:`admissible_code` of each reachable one after ``q_prev`` (at ``qd_prev``).
+
+    Returns ``status`` (n,) (:func:`ik_at`'s), ``q`` (n, 7), ``code`` (n,) (-1 where
+    not reachable or the pose check refused it)."""
+    n = alphas.shape[0]
+    status = np.empty(n, dtype=np.int64)
+    qs = np.empty((n, 7))
+    codes = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        st, q = ik_at(
+            times, poses, quats, rotvecs, s, geom, alphas[i], config, lower, upper, ref, has_ref
+        )
+        status[i] = st
+        qs[i] = q
+        if st >= 0 and st != UNREACHABLE:
+            codes[i] = admissible_code(q, q_prev, qd_prev, dt, lower, upper, max_speed, max_acc)
+    return status, qs, codes
 
 
 @_jit

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kinematics import closed_form as _k
 from .braking import VETO_TOL
 from .scaling import admissible, limited_track
 
@@ -93,8 +94,22 @@ class FinalCommand:
         grid = np.append(grid, [a1, min(max(goal, grid[0]), grid[-1])])
         # Lazily, nearest first: the IK and admissibility of a grid point only when the
         # search reaches it (the same choice as evaluating the whole grid first).
-        grid = [float(a) for a in grid]
         cache: dict[int, np.ndarray | None] = {}
+        if sup._path_arrays is not None:
+            # Compiled, the whole grid at once: the same IK and checks as below.
+            robot = sup.robot
+            status, qs, codes = sup._kern.grid_commands(
+                *sup._path_arrays, float(s_next), robot.geometry, grid, sup.config,
+                robot.lower, robot.upper, sup._q, True, sup._q, sup._qd, dt, robot.max_speed,
+                robot.max_acceleration,
+            )  # fmt: skip
+            grid = [float(a) for a in grid]
+            for i, st in enumerate(status.tolist()):
+                if st >= 0:  # else the pose check refused it: the reference path below
+                    q = None if st == _k.IKStatus.UNREACHABLE else qs[i]
+                    sup._ik_cache.setdefault((s_next, grid[i]), q)
+                    cache[i] = q if codes[i] == 0 else None
+        grid = [float(a) for a in grid]
 
         def admissible_q(i):
             if i not in cache:

@@ -281,6 +281,10 @@ class Supervisor:
                 *self._path_arrays, s0, robot.geometry, 0.0, self.config, robot.lower,
                 robot.upper, q, True,
             )  # fmt: skip
+            self._kern.grid_commands(
+                *self._path_arrays, s0, robot.geometry, np.zeros(2), self.config, robot.lower,
+                robot.upper, q, True, q, z, self.dt, robot.max_speed, robot.max_acceleration,
+            )  # fmt: skip
             if self._volume is not None:  # the elbow plan's argument types (braking.py)
                 one = np.zeros(1)
                 self._kern.elbow_plan(
