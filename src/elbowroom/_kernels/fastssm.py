@@ -36,17 +36,30 @@ disk, keyed also on the constants below).
 from __future__ import annotations
 
 import math
+import pathlib
 
 import numpy as np
 
 from ..kinematics._ik_core import SINGULAR_TOL, UNREACHABLE
 from ..ssm.scaling import LIMIT_TOL, SMALL_ANGLE
 from ..ssm.separation import COINCIDENT, FD_STEP, STILL
-from ._jit import make_jit
+from ._jit import DEPENDENCIES, make_jit
 from .fastgeom_numba import key_points, segment_margin, segment_segment
 from .fastik import checked_ik
 
-_jit = make_jit(globals())
+# The kernels inline fastgeom_numba's geometry too: its source, and the reference
+# modules whose tolerances it freezes, key the cache as well.
+_HERE = pathlib.Path(__file__).parent
+_jit = make_jit(
+    globals(),
+    (
+        *DEPENDENCIES,
+        _HERE / "fastgeom_numba.py",
+        _HERE.parent / "safety" / "volume.py",
+        _HERE.parent / "safety" / "geometry.py",
+        _HERE.parent / "control" / "algorithm1.py",
+    ),
+)
 
 #: :func:`admissible_code`'s codes, in the reference's order of checks.
 OK, NONFINITE, POSITION, SPEED, ACCELERATION, STOPPING = 0, 1, 2, 3, 4, 5
