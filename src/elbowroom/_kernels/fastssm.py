@@ -19,6 +19,7 @@ kernel                      reference
 :func:`margin_rule`         ``Supervisor._margin_ok``
 :func:`grid_commands`       ``FinalCommand.choose``'s fallback grid: :func:`ik_at`
                             and :func:`admissible_code` at every arm angle
+:func:`elbow_stop`          ``BrakingPlan.elbow_stop_ok`` after its early returns
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -465,3 +466,84 @@ def elbow_plan(
         prev_sep = sep_t
         prev_m = m_t
     return 1
+
+
+@_jit
+def elbow_stop(
+    times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref, has_ref,
+    q, qd_alpha, alpha, alpha_last, dt, s_next, rate, d_rate, rate_last,
+    humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion, h_unc, r_unc,
+    after_sep, after_sp, radius, r_min, r_max, veto_tol, plan_samples, lipschitz, hold_tol,
+):  # fmt: skip
+    """``BrakingPlan.elbow_stop_ok`` for a moving elbow near elements (the same
+    operations; its early returns are the caller's): 1 the stop plan holds, 0 it does
+    not, -1 a pose the compiled pose check refuses (the caller runs the reference)."""
+    w = (alpha - alpha_last) / dt
+    # alpha_stopping_time
+    share = 1.0 - eta
+    if share <= 0.0:
+        return 0  # an elbow that cannot be stopped in the plan: T_alpha = inf
+    t_a = 0.0
+    for j in range(7):
+        t_a = max(t_a, abs(qd_alpha[j]) / (share * max_acc[j]))
+    if not math.isfinite(t_a):
+        return 0
+    rest = v_h * (t_r + t_a) + intrusion + h_unc
+    rest += r_unc
+    v_elbow = elbow_speed(geom, q, qd_alpha)
+    arc = 0.5 * t_a * v_elbow
+    m_now = element_margins(geom, q, humans, radius, r_min, r_max)
+    t_p = rate / d_rate * dt if rate > 0.0 else 0.0
+    n_k = humans.shape[0]
+    s_min = np.inf
+    for i in range(1, 3):
+        for k in range(n_k):
+            s_min = min(s_min, after_sep[i, k])
+    if s_min - arc >= rest:
+        s_end = min(s_next + 0.5 * rate * t_p, duration)
+        status, q_end = ik_at(
+            times, poses, quats, rotvecs, s_end, geom, alpha + 0.5 * w * t_a, config, lower,
+            upper, ref, has_ref,
+        )  # fmt: skip
+        if status < 0:
+            return -1
+        if status == UNREACHABLE:
+            return 0
+        m_end = element_margins(geom, q_end, humans, radius, r_min, r_max)
+        for k in range(n_k):
+            if m_end[k] < 0.0 and m_end[k] < m_now[k] - veto_tol:
+                return 0
+        return 1
+    reach = (v_h + v_elbow) * dt
+    near = False
+    for i in range(1, 3):
+        for k in range(n_k):
+            if after_sep[i, k] - reach < after_sp[i, k]:
+                near = True
+    for k in range(n_k):
+        if m_now[k] - lipschitz * reach < 0.0:
+            near = True
+    if near:
+        resting = rate == 0.0 and rate_last == 0.0
+        t_hold = 0.0
+        for j in range(7):
+            t_hold = max(t_hold, abs(qd_alpha[j]) / max_acc[j])
+        if (t_hold if resting else t_a) > dt * (1.0 + hold_tol):
+            return 0
+    n = min(max(1, math.ceil(t_a / dt)), plan_samples)
+    # np.linspace(t_a / n, t_a, n), as numpy computes it.
+    start = t_a / n
+    ts = np.empty(n)
+    if n == 1:
+        ts[0] = start
+    else:
+        step = (t_a - start) / (n - 1)
+        for i in range(n):
+            ts[i] = i * step + start
+        ts[n - 1] = t_a
+    return elbow_plan(
+        times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref, has_ref,
+        ts, alpha, w, t_a, t_p, s_next, rate, rest, veto_tol,
+        humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion + h_unc + r_unc,
+        after_sep, m_now, radius, r_min, r_max,
+    )  # fmt: skip

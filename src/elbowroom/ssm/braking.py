@@ -23,7 +23,19 @@ from ..kinematics import closed_form as _k
 from .scaling import admissible
 from .separation import FD_STEP, alpha_stopping_time
 
-__all__ = ["BRAKE_BISECTIONS", "MARGIN_LIPSCHITZ", "PLAN_SAMPLES", "VETO_TOL", "BrakingPlan"]
+__all__ = [
+    "BRAKE_BISECTIONS",
+    "HOLD_TOL",
+    "MARGIN_LIPSCHITZ",
+    "PLAN_SAMPLES",
+    "VETO_TOL",
+    "BrakingPlan",
+]
+
+#: Relative slack of "the elbow stops within one cycle" (its stopping time against the
+#: cycle time): the rounding of a stopping time computed from a command built to stop
+#: in exactly one cycle.
+HOLD_TOL = 1e-9
 
 #: A command that brings a pair inside its protective distance closer by more than
 #: this (m), or a pair from S >= S_p to S < S_p - VETO_TOL, is replaced: far below any
@@ -82,11 +94,26 @@ class BrakingPlan:
         if not sup._free or not sup._humans.shape[0] or not np.any(qd_alpha != 0.0):
             return True
         dt = sup.dt
+        p = sup.ssm
+        if sup._path_arrays is not None and sup._volume is not None and extra is sup._extra:
+            # Compiled, the same operations (-1: a pose the compiled pose check refuses).
+            robot, ref = sup.robot, sup._q
+            ok = sup._kern.elbow_stop(
+                *sup._path_arrays, sup.path.duration, robot.geometry, sup.config, robot.lower,
+                robot.upper, sup._zeros if ref is None else ref, ref is not None, q, qd_alpha,
+                float(alpha), float(sup._alpha[1]), dt, float(s_next), float(rate),
+                float(d_rate), float(sup._rate), sup._humans, sup._radii, sup._r_k,
+                sup._levers, robot.max_acceleration, p.braking_share, p.human_speed,
+                p.reaction_time, p.intrusion, p.human_uncertainty, p.robot_uncertainty,
+                np.ascontiguousarray(after.separation), np.ascontiguousarray(after.protective),
+                sup._extra, *sup._volume, VETO_TOL, PLAN_SAMPLES, MARGIN_LIPSCHITZ, HOLD_TOL,
+            )  # fmt: skip
+            if ok >= 0:
+                return bool(ok)
         w = (alpha - sup._alpha[1]) / dt
         t_a = alpha_stopping_time(sup.robot, qd_alpha, sup.ssm.braking_share)
         if not math.isfinite(t_a):
             return False
-        p = sup.ssm
         rest = p.human_speed * (p.reaction_time + t_a) + p.intrusion + p.human_uncertainty
         rest += p.robot_uncertainty
         # Cheap bound first: no point of the two elbow links moves further than the
@@ -120,7 +147,7 @@ class BrakingPlan:
             # task's stop leaves (separation's T_alpha).
             resting = rate == 0.0 and sup._rate == 0.0
             t_hold = float(np.max(np.abs(qd_alpha) / sup.robot.max_acceleration))
-            if (t_hold if resting else t_a) > dt * (1.0 + 1e-9):
+            if (t_hold if resting else t_a) > dt * (1.0 + HOLD_TOL):
                 return False
         # The stop cycle by cycle: the elbow at constant deceleration over t_a, the
         # path at d_rate per cycle (t_p), sampled at most PLAN_SAMPLES times.

@@ -99,7 +99,7 @@ from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from ..safety.volume import SafetyVolume
-from .braking import VETO_TOL, BrakingPlan
+from .braking import HOLD_TOL, MARGIN_LIPSCHITZ, PLAN_SAMPLES, VETO_TOL, BrakingPlan
 from .command import FinalCommand
 from .parameters import SSMParameters
 from .rates import RateCheck
@@ -293,6 +293,14 @@ class Supervisor:
                     0.0, 0.0, VETO_TOL, humans, self._radii, one, self._levers,
                     robot.max_acceleration, p.braking_share, p.human_speed, p.reaction_time,
                     0.0, np.zeros((4, 1)), one, one, *self._volume,
+                )  # fmt: skip
+                self._kern.elbow_stop(
+                    *self._path_arrays, self.path.duration, robot.geometry, self.config,
+                    robot.lower, robot.upper, q, True, q, z, 0.0, 0.0, self.dt, s0, 0.0, 1.0,
+                    0.0, humans, self._radii, one, self._levers, robot.max_acceleration,
+                    p.braking_share, p.human_speed, p.reaction_time, 0.0, 0.0, 0.0,
+                    np.zeros((4, 1)), np.zeros((4, 1)), one, *self._volume, VETO_TOL,
+                    PLAN_SAMPLES, MARGIN_LIPSCHITZ, HOLD_TOL,
                 )  # fmt: skip
         if self._volume is not None:
             self._kern.element_margins(self.robot.geometry, q, humans, np.zeros(1), *self._volume)
