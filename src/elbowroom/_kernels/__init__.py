@@ -14,6 +14,7 @@ module                 kernels
 :mod:`.fastgeom_numba` the paper step's geometry, margins (``fastgeom`` backend)
 :mod:`.fastarcs`       the exact method's feasible sets (``safety.feasible``)
 :mod:`.fastdp`         hindsight's recursion, the preview check
+:mod:`.fastssm`        the SSM supervisor's separation, limits, path poses, stop plan
 =====================  ===========================================================
 
 Compilation and its cache

@@ -3,7 +3,10 @@
 - :class:`SSMParameters` (:mod:`.parameters`): every parameter, validated, with sources;
 - :func:`separation` (:mod:`.separation`): S and S_p per robot link and human element;
 - :class:`TaskPath`, :func:`admissible`, :func:`limited_track` (:mod:`.scaling`);
-- :class:`Supervisor`, :class:`SupervisorStep` (:mod:`.supervisor`);
+- :class:`Supervisor`, :class:`SupervisorStep` (:mod:`.supervisor`; its rate
+  candidates :mod:`.rates`, braking plans :mod:`.braking`, final-command fallbacks
+  :mod:`.command`; compiled kernels :mod:`elbowroom._kernels.fastssm`, numpy references
+  where numba cannot be imported);
 - :func:`run_supervised`, :class:`SupervisedRun` (:mod:`.driver`).
 """
 

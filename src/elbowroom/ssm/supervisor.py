@@ -4,7 +4,11 @@ Modules: this one holds the cycle (input, rate choice, stop/resume state machine
 commit); the rate candidates are :mod:`.rates` (:class:`~.rates.RateCheck`), the
 braking plans :mod:`.braking` (:class:`~.braking.BrakingPlan`), the final command's
 fallbacks :mod:`.command` (:class:`~.command.FinalCommand`): each reads this
-supervisor's cycle state and changes none of it.
+supervisor's cycle state and changes none of it. Speed: separation, margins, limits,
+path poses with their IK, the fallback grid and the elbow's stop plan run as compiled
+kernels (:mod:`elbowroom._kernels.fastssm`, the same operations as the numpy
+references, which run where numba cannot be imported; ``tests/test_ssm_kernels.py``,
+``tests/test_ssm_regression.py``).
 
 :class:`Supervisor` follows a task path :math:`T(s)` (:class:`~elbowroom.ssm.scaling.TaskPath`)
 with progress :math:`s` and rate :math:`r = \dot s \in [0, 1]`, and an inner reference
