@@ -103,16 +103,17 @@ from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from ..safety.volume import SafetyVolume
-from .braking import HOLD_TOL, MARGIN_LIPSCHITZ, PLAN_SAMPLES, VETO_TOL, BrakingPlan
+from .braking import VETO_TOL, BrakingPlan
 from .command import FinalCommand
 from .parameters import SSMParameters
 from .rates import RateCheck
-from .scaling import TaskPath, admissible
+from .scaling import TaskPath
 from .separation import (
     lever_arms,
     separation,
     separation_compiled,
 )
+from .warmup import warm_up
 
 __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
 
@@ -256,59 +257,8 @@ class Supervisor:
         self._braking = BrakingPlan(self)
         self._command = FinalCommand(self)
         self._rates = RateCheck(self)
-        self._warm_up()
+        warm_up(self)
         self.reset()
-
-    def _warm_up(self) -> None:
-        """Call every compiled kernel once with the argument types of a step, so that
-        numba compiles (or loads from its cache) here and not in the first cycle that
-        meets a person."""
-        if self._kern is None:
-            return
-        q, z = np.zeros(7), np.zeros(7)
-        humans = np.zeros((1, 2, 3))
-        humans[0, :, 0] = 1.0
-        separation_compiled(
-            self._kern, self.robot.geometry, q, z, z, humans, self.ssm, self._radii,
-            np.zeros(1), self._levers, self.robot.max_acceleration, 0.0,
-        )  # fmt: skip
-        self._kern.elbow_speed(self.robot.geometry, q, z)
-        self._kern.arm_angle_yx(self.robot.geometry, q)
-        res = separation(self.robot, q, z, humans, self.ssm, backend="numba")
-        self._kern.separation_rule(
-            res.separation, res.protective, res.separation, res.protective, VETO_TOL
-        )
-        self._kern.margin_rule(np.zeros(1), np.zeros(1), VETO_TOL)
-        if self._path_arrays is not None:
-            s0, robot, p = self.path.start, self.robot, self.ssm
-            self._kern.ik_at(
-                *self._path_arrays, s0, robot.geometry, 0.0, self.config, robot.lower,
-                robot.upper, q, True,
-            )  # fmt: skip
-            self._kern.grid_commands(
-                *self._path_arrays, s0, robot.geometry, np.zeros(2), self.config, robot.lower,
-                robot.upper, q, True, q, z, self.dt, robot.max_speed, robot.max_acceleration,
-            )  # fmt: skip
-            if self._volume is not None:  # the elbow plan's argument types (braking.py)
-                one = np.zeros(1)
-                self._kern.elbow_plan(
-                    *self._path_arrays, self.path.duration, robot.geometry, self.config,
-                    robot.lower, robot.upper, q, True, np.ones(1), 0.0, 0.0, 1.0, 0.0, s0,
-                    0.0, 0.0, VETO_TOL, humans, self._radii, one, self._levers,
-                    robot.max_acceleration, p.braking_share, p.human_speed, p.reaction_time,
-                    0.0, np.zeros((4, 1)), one, one, *self._volume,
-                )  # fmt: skip
-                self._kern.elbow_stop(
-                    *self._path_arrays, self.path.duration, robot.geometry, self.config,
-                    robot.lower, robot.upper, q, True, q, z, 0.0, 0.0, self.dt, s0, 0.0, 1.0,
-                    0.0, humans, self._radii, one, self._levers, robot.max_acceleration,
-                    p.braking_share, p.human_speed, p.reaction_time, 0.0, 0.0, 0.0,
-                    np.zeros((4, 1)), np.zeros((4, 1)), one, *self._volume, VETO_TOL,
-                    PLAN_SAMPLES, MARGIN_LIPSCHITZ, HOLD_TOL,
-                )  # fmt: skip
-        if self._volume is not None:
-            self._kern.element_margins(self.robot.geometry, q, humans, np.zeros(1), *self._volume)
-        admissible(self.robot, q, q, z, self.dt)
 
     def reset(self) -> None:
         """Start a new run at the path's start (the reference is reset too)."""
