@@ -20,6 +20,8 @@ kernel                      reference
 :func:`grid_commands`       ``FinalCommand.choose``'s fallback grid: :func:`ik_at`
                             and :func:`admissible_code` at every arm angle
 :func:`elbow_stop`          ``BrakingPlan.elbow_stop_ok`` after its early returns
+:func:`command_rules`       the separation, margin and stop-plan rules of a command
+                            (``RateCheck.at``, ``FinalCommand.choose``'s ``safe``)
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -547,3 +549,82 @@ def elbow_stop(
         humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion + h_unc + r_unc,
         after_sep, m_now, radius, r_min, r_max,
     )  # fmt: skip
+
+
+@_jit
+def command_rules(
+    times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref,
+    q, qd, qd_alpha, alpha, alpha_last, dt, s_next, rate, d_rate, rate_last, t_stop,
+    humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion, h_unc, r_unc,
+    before_sep, before_sp, m_before, radius, r_min, r_max, veto_tol, plan_samples,
+    lipschitz, hold_tol, entering_ok, qa, check_end, free,
+):  # fmt: skip
+    """S and S_p of the command ``q`` (moving at ``qd``, arm-angle part ``qd_alpha``,
+    task stopping time ``t_stop``) and its rules, in the order of ``RateCheck.at``:
+
+    1. the separation rule against the last command (``before_sep``, ``before_sp``):
+       ``Supervisor._sep_ok``, or with ``entering_ok`` only "no pair inside closer";
+    2. the margin rule (``m_before``);
+    3. with ``check_end`` (a moving task near elements): where a pair is inside or a
+       margin negative, the braking stop's end pose ``qa`` brings no inside pair closer
+       and lowers no negative margin;
+    4. with ``free`` and a moving elbow: :func:`elbow_stop`.
+
+    Returns ``(code, arrays)``: code 1 all hold, 0 one does not, -1 the elbow plan met a
+    pose the compiled pose check refuses (the caller runs the reference plan; 1-3 held);
+    ``arrays`` :func:`separation_arrays`' result at ``q``."""
+    const = intrusion + h_unc + r_unc
+    res = separation_arrays(
+        geom, q, qd, qd_alpha, humans, radii, r_h, levers, max_acc, eta, t_stop, v_h, t_r, const
+    )
+    sep, s_p = res[0], res[1]
+    n_k = humans.shape[0]
+    if not entering_ok:
+        if not separation_rule(sep, s_p, before_sep, before_sp, veto_tol):
+            return 0, res
+    else:
+        for i in range(4):
+            for k in range(n_k):
+                if sep[i, k] < s_p[i, k] - veto_tol and sep[i, k] < before_sep[i, k] - veto_tol:
+                    return 0, res
+    m = element_margins(geom, q, humans, radius, r_min, r_max)
+    if not margin_rule(m, m_before, veto_tol):
+        return 0, res
+    if check_end:
+        any_inside = False
+        for i in range(4):
+            for k in range(n_k):
+                if sep[i, k] < s_p[i, k] - veto_tol:
+                    any_inside = True
+        m_neg = False
+        for k in range(m_before.shape[0]):
+            if m_before[k] < 0.0:
+                m_neg = True
+        if any_inside or m_neg:
+            zeros = np.zeros(7)
+            end = separation_arrays(
+                geom, qa, zeros, zeros, humans, radii, r_h, levers, max_acc, eta, 0.0, v_h,
+                t_r, const,
+            )[0]  # fmt: skip
+            for i in range(4):
+                for k in range(n_k):
+                    inside = sep[i, k] < s_p[i, k] - veto_tol
+                    if inside and end[i, k] < before_sep[i, k] - veto_tol:
+                        return 0, res
+            if m_neg:
+                m_a = element_margins(geom, qa, humans, radius, r_min, r_max)
+                if not margin_rule(m_a, m_before, veto_tol):
+                    return 0, res
+    moving = False
+    for j in range(7):
+        if qd_alpha[j] != 0.0:
+            moving = True
+    if free and n_k > 0 and moving:
+        code = elbow_stop(
+            times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref, True,
+            q, qd_alpha, alpha, alpha_last, dt, s_next, rate, d_rate, rate_last,
+            humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion, h_unc, r_unc,
+            sep, s_p, radius, r_min, r_max, veto_tol, plan_samples, lipschitz, hold_tol,
+        )  # fmt: skip
+        return code, res
+    return 1, res

@@ -65,7 +65,18 @@ class FinalCommand:
             if not sup._humans.shape[0]:
                 return True
             qd_alpha = sup._alpha_part(q, alpha, s_next)
-            after = sup._sep(q, (q - sup._q) / dt, rate, d_rate, extra, qd_alpha)
+            qd = (q - sup._q) / dt
+            fast = sup._command_rules(
+                q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra, entering_ok
+            )
+            if fast is not None:  # compiled, the same rules
+                code, after = fast
+                if code >= 0:
+                    return bool(code)
+                return sup._braking.elbow_stop_ok(
+                    q, alpha, s_next, rate, d_rate, extra, qd_alpha, after
+                )
+            after = sup._sep(q, qd, rate, d_rate, extra, qd_alpha)
             if not entering_ok:
                 if not sup._sep_ok(after):
                     return False

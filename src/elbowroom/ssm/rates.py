@@ -82,6 +82,10 @@ class RateCheck:
             return False, "path", None, -1, None
         qd = (q - sup._q) / dt
         qd_alpha = sup._alpha_part(q, alpha, s_next)
+        if sup._path_arrays is not None:
+            fast = self._at_compiled(q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra)
+            if fast is not None:
+                return fast
         sep = sup._sep(q, qd, rate, d_rate, extra, qd_alpha)
         qa = None
         if rate > 0.0:
@@ -107,5 +111,30 @@ class RateCheck:
                 if m_neg and not sup._margin_ok(qa):
                     return False, "separation", sep, -1, q
         if not sup._braking.elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep):
+            return False, "separation", sep, -1, q
+        return True, "", sep, -1, q
+
+    def _at_compiled(self, q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra):
+        """:meth:`at` after its admissibility check, the rules compiled
+        (``Supervisor._command_rules``; the same checks and outcomes), or None."""
+        sup = self.sup
+        qa = None
+        if rate > 0.0:
+            ahead = min(s_next + rate * rate * sup.dt / (2.0 * d_rate), sup.path.duration)
+            qa = sup._ik(ahead, alpha)
+        fast = sup._command_rules(q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra, False, qa)
+        if fast is None:
+            return None
+        code, sep = fast
+        if rate > 0.0:
+            if qa is None:
+                return False, "path", sep, -1, q
+            out = (qa < sup.robot.lower) | (qa > sup.robot.upper)
+            if out.any():
+                return False, "joint_limit", sep, int(np.argmax(out)), q
+        if code == 0 or (
+            code < 0
+            and not sup._braking.elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep)
+        ):
             return False, "separation", sep, -1, q
         return True, "", sep, -1, q

@@ -97,6 +97,7 @@ __all__ = [
     "lever_arms",
     "link_point_velocities",
     "link_segments",
+    "result_of_arrays",
     "separation",
     "separation_compiled",
 ]
@@ -335,13 +336,19 @@ def separation_compiled(
     ``levers`` :func:`lever_arms` (4, 7), ``max_acc`` (7,). No checks (the supervisor's
     fast path; the public function checks first)."""
     const = params.intrusion + params.human_uncertainty + params.robot_uncertainty
-    (sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, _) = (
+    return result_of_arrays(
         kern.separation_arrays(
             geom, q, qd, qd_alpha, humans, radii, r_h, levers, max_acc,
             params.braking_share, float(min_t), params.human_speed, params.reaction_time,
             const,
         )
     )  # fmt: skip
+
+
+def result_of_arrays(arrays) -> SeparationResult:
+    """The :class:`SeparationResult` of the compiled kernel's arrays
+    (:func:`elbowroom._kernels.fastssm.separation_arrays`)."""
+    (sep, s_p, towards, s_h, s_r, s_s, t_s, c_p, c_q, towards_alpha, t_alpha, worst, _) = arrays
     n_k = sep.shape[1]
     return SeparationResult(
         separation=sep, protective=s_p, speed_towards=towards, s_h=s_h, s_r=s_r, s_s=s_s,

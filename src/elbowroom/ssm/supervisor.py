@@ -103,16 +103,12 @@ from ..errors import InputError
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 from ..safety.volume import SafetyVolume
-from .braking import VETO_TOL, BrakingPlan
+from .braking import HOLD_TOL, MARGIN_LIPSCHITZ, PLAN_SAMPLES, VETO_TOL, BrakingPlan
 from .command import FinalCommand
 from .parameters import SSMParameters
 from .rates import RateCheck
 from .scaling import TaskPath
-from .separation import (
-    lever_arms,
-    separation,
-    separation_compiled,
-)
+from .separation import lever_arms, result_of_arrays, separation, separation_compiled
 from .warmup import warm_up
 
 __all__ = ["BRAKING", "HALTED", "RUNNING", "Supervisor", "SupervisorStep"]
@@ -379,6 +375,31 @@ class Supervisor:
                 out = np.asarray(res.margin, dtype=float).reshape(-1)
             self._margin_cache[key] = out
         return out
+
+    def _command_rules(self, q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra, entering_ok,
+                       qa=None):  # fmt: skip
+        """The compiled rules of a command (:func:`elbowroom._kernels.fastssm.command_rules`:
+        the separation rule, strict or ``entering_ok``, the margin rule, with ``qa`` the
+        braking stop's end pose check, the elbow's stop plan), or None where the kernels
+        do not apply (no numba, no interpolated path, a tool, another safety volume,
+        other element growth than this cycle's). Returns ``(code, SeparationResult)``."""
+        if self._path_arrays is None or self._volume is None or extra is not self._extra:
+            return None
+        robot, p, dt = self.robot, self.ssm, self.dt
+        t_stop = (rate / d_rate + 1.0) * dt if rate > 0.0 else 0.0
+        before = self._before
+        code, arrays = self._kern.command_rules(
+            *self._path_arrays, self.path.duration, robot.geometry, self.config, robot.lower,
+            robot.upper, self._q, q, qd, qd_alpha, float(alpha), float(self._alpha[1]), dt,
+            float(s_next), float(rate), float(d_rate), float(self._rate), t_stop,
+            self._humans, self._radii, self._r_k, self._levers, robot.max_acceleration,
+            p.braking_share, p.human_speed, p.reaction_time, p.intrusion,
+            p.human_uncertainty, p.robot_uncertainty, before.separation, before.protective,
+            self._m_before, self._extra, *self._volume, VETO_TOL, PLAN_SAMPLES,
+            MARGIN_LIPSCHITZ, HOLD_TOL, entering_ok, self._zeros if qa is None else qa,
+            qa is not None and rate > 0.0 and self._humans.shape[0] > 0, self._free,
+        )  # fmt: skip
+        return code, result_of_arrays(arrays)
 
     def _margin_ok(self, q) -> bool:
         """No negative safety-volume margin lower at ``q`` than at the last command
