@@ -244,3 +244,44 @@ def test_supervisor_numpy_path_gives_the_same_run(monkeypatch):
         np.testing.assert_array_equal(compiled[key], reference[key], err_msg=key)
     for key in reg.COLUMNS:
         np.testing.assert_allclose(compiled[key], reference[key], rtol=0, atol=reg.VALUE_TOL)
+
+
+class _Refusing:
+    """The compiled kernels, except that every pose check refuses (status / code -1):
+    the supervisor must take the reference path of each such call."""
+
+    def __init__(self, kernels):
+        self._k = kernels
+
+    def __getattr__(self, name):
+        return getattr(self._k, name)
+
+    def ik_at(self, *args):
+        return -1, np.full(7, np.nan)
+
+    def grid_commands(self, *args):
+        status, qs, codes = self._k.grid_commands(*args)
+        return np.full_like(status, -1), qs, codes
+
+    def elbow_stop(self, *args):
+        return -1
+
+    def elbow_plan(self, *args):
+        return -1
+
+    def command_rules(self, *args):
+        code, arrays = self._k.command_rules(*args)
+        return (-1 if code == 1 else code), arrays  # "1-3 held, plan the stop yourself"
+
+
+def test_supervisor_falls_back_where_the_compiled_pose_check_refuses(monkeypatch):
+    from tests import test_ssm_regression as reg
+
+    case = (0, "lean", 80)
+    compiled = reg.supervised_outputs(*case, "exact")
+    monkeypatch.setattr(supervisor_module, "load", lambda *a, **k: _Refusing(kern))
+    fallback = reg.supervised_outputs(*case, "exact")
+    for key in ("stop", "ok", "limit_joint", "flags", "pair"):
+        np.testing.assert_array_equal(compiled[key], fallback[key], err_msg=key)
+    for key in reg.COLUMNS:
+        np.testing.assert_allclose(compiled[key], fallback[key], rtol=0, atol=reg.VALUE_TOL)
