@@ -269,6 +269,9 @@ class _Refusing:
     def elbow_plan(self, *args):
         return -1
 
+    def grid_search(self, *args):
+        return -2  # "the plan at index 0 met a refused pose": the reference search
+
     def command_rules(self, *args):
         code, arrays = self._k.command_rules(*args)
         return (-1 if code == 1 else code), arrays  # "1-3 held, plan the stop yourself"

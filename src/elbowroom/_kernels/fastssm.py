@@ -22,6 +22,8 @@ kernel                      reference
 :func:`elbow_stop`          ``BrakingPlan.elbow_stop_ok`` after its early returns
 :func:`command_rules`       the separation, margin and stop-plan rules of a command
                             (``RateCheck.at``, ``FinalCommand.choose``'s ``safe``)
+:func:`grid_search`         ``FinalCommand.choose``'s search: the first grid point in
+                            a given order that is admissible and safe
 :func:`elbow_plan`          the pose-by-pose check of ``Supervisor``'s elbow stop
                             plan (:mod:`elbowroom.ssm.braking`)
 ==========================  ==================================================
@@ -628,3 +630,43 @@ def command_rules(
         )  # fmt: skip
         return code, res
     return 1, res
+
+
+@_jit
+def grid_search(
+    times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref,
+    order, qs, allowed, alphas, q_task, has_task, alpha_last, dt, s_next, rate, d_rate,
+    rate_last, t_stop, humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion,
+    h_unc, r_unc, before_sep, before_sp, m_before, radius, r_min, r_max, veto_tol,
+    plan_samples, lipschitz, hold_tol, entering_ok, free,
+):  # fmt: skip
+    """The first index of ``order`` whose command ``qs[i]`` is ``allowed`` (admissible)
+    and passes :func:`command_rules` (``FinalCommand.choose``'s ``safe``): its index,
+    -1 where none does, ``-2 - i`` where the elbow plan at ``i`` met a pose the compiled
+    pose check refuses (the caller searches with the reference). The arm-angle part of
+    each command's velocity is ``(q - q_task) / dt`` (``Supervisor._alpha_part``: zero
+    for the last arm angle ``alpha_last``, without ``has_task`` or a free elbow)."""
+    zeros = np.zeros(7)
+    for idx in order:
+        if not allowed[idx]:
+            continue
+        q = qs[idx]
+        qd = np.empty(7)
+        qd_alpha = np.zeros(7)
+        moving = free and alphas[idx] != alpha_last and has_task
+        for j in range(7):
+            qd[j] = (q[j] - ref[j]) / dt
+            if moving:
+                qd_alpha[j] = (q[j] - q_task[j]) / dt
+        code, _ = command_rules(
+            times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref,
+            q, qd, qd_alpha, alphas[idx], alpha_last, dt, s_next, rate, d_rate, rate_last,
+            t_stop, humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion, h_unc,
+            r_unc, before_sep, before_sp, m_before, radius, r_min, r_max, veto_tol,
+            plan_samples, lipschitz, hold_tol, entering_ok, zeros, False, free,
+        )  # fmt: skip
+        if code == 1:
+            return idx
+        if code < 0:
+            return -2 - idx
+    return -1

@@ -106,6 +106,7 @@ class FinalCommand:
         # Lazily, nearest first: the IK and admissibility of a grid point only when the
         # search reaches it (the same choice as evaluating the whole grid first).
         cache: dict[int, np.ndarray | None] = {}
+        search = None  # the compiled search's inputs (all statuses known)
         if sup._path_arrays is not None:
             # Compiled, the whole grid at once: the same IK and checks as below.
             robot = sup.robot
@@ -120,6 +121,8 @@ class FinalCommand:
                     q = None if st == _k.IKStatus.UNREACHABLE else qs[i]
                     sup._ik_cache.setdefault((s_next, grid[i]), q)
                     cache[i] = q if codes[i] == 0 else None
+            if len(cache) == len(grid):
+                search = (qs, codes == 0, np.asarray(grid, dtype=float))
         grid = [float(a) for a in grid]
 
         def admissible_q(i):
@@ -130,13 +133,30 @@ class FinalCommand:
             return cache[i]
 
         order = range(len(grid))
+        first = None
         if ref_ok:
-            for i in sorted(order, key=lambda i: abs(grid[i] - goal)):
-                q = admissible_q(i)
-                if q is not None and safe(q, False, grid[i]):
-                    return q, "limited"
+            by_goal = sorted(order, key=lambda i: abs(grid[i] - goal))
+            if search is not None:
+                first = sup._grid_search(by_goal, *search, s_next, rate, d_rate, extra, False)
+            if first is not None and first >= 0:
+                return cache[first], "limited"
+            if first is None or first < -1:  # the reference search
+                for i in by_goal:
+                    q = admissible_q(i)
+                    if q is not None and safe(q, False, grid[i]):
+                        return q, "limited"
+        by_last = sorted(order, key=lambda i: abs(grid[i] - a1))
+        if search is not None:
+            first = sup._grid_search(by_last, *search, s_next, rate, d_rate, extra, True)
+            if first is not None and first >= -1:
+                if first >= 0:
+                    return cache[first], "vetoed"
+                nearest = next((cache[i] for i in by_last if cache[i] is not None), None)
+                if nearest is not None:
+                    return nearest, "vetoed"
+                return limited_track(sup.robot, sup._q, sup._q, sup._qd, dt), "off_path"
         nearest = None
-        for i in sorted(order, key=lambda i: abs(grid[i] - a1)):
+        for i in by_last:
             q = admissible_q(i)
             if q is None:
                 continue

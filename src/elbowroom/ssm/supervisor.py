@@ -401,6 +401,29 @@ class Supervisor:
         )  # fmt: skip
         return code, result_of_arrays(arrays)
 
+    def _grid_search(self, order, qs, allowed, alphas, s_next, rate, d_rate, extra, entering_ok):
+        """:func:`elbowroom._kernels.fastssm.grid_search` over the fallback grid in
+        ``order`` (its index, -1 or ``-2 - i``), or None where the kernels do not apply
+        (:meth:`_command_rules`)."""
+        if self._path_arrays is None or self._volume is None or extra is not self._extra:
+            return None
+        robot, p, dt = self.robot, self.ssm, self.dt
+        a1 = self._alpha[1]
+        q_task = self._ik(s_next, a1) if self._free else None
+        t_stop = (rate / d_rate + 1.0) * dt if rate > 0.0 else 0.0
+        before = self._before
+        return self._kern.grid_search(
+            *self._path_arrays, self.path.duration, robot.geometry, self.config, robot.lower,
+            robot.upper, self._q, np.asarray(order, dtype=np.int64), qs, allowed, alphas,
+            self._zeros if q_task is None else q_task, q_task is not None, float(a1), dt,
+            float(s_next), float(rate), float(d_rate), float(self._rate), t_stop,
+            self._humans, self._radii, self._r_k, self._levers, robot.max_acceleration,
+            p.braking_share, p.human_speed, p.reaction_time, p.intrusion,
+            p.human_uncertainty, p.robot_uncertainty, before.separation, before.protective,
+            self._m_before, self._extra, *self._volume, VETO_TOL, PLAN_SAMPLES,
+            MARGIN_LIPSCHITZ, HOLD_TOL, entering_ok, self._free,
+        )  # fmt: skip
+
     def _margin_ok(self, q) -> bool:
         """No negative safety-volume margin lower at ``q`` than at the last command
         (the evaluation's "negative margin while moving towards the person")."""

@@ -72,6 +72,15 @@ def warm_up(sup) -> None:
                 np.zeros((4, 1)), np.zeros((4, 1)), one, one, *sup._volume, VETO_TOL,
                 PLAN_SAMPLES, MARGIN_LIPSCHITZ, HOLD_TOL, False, q, False, True,
             )  # fmt: skip
+            sup._kern.grid_search(
+                *sup._path_arrays, sup.path.duration, robot.geometry, sup.config,
+                robot.lower, robot.upper, q, np.zeros(1, dtype=np.int64), np.zeros((1, 7)),
+                np.zeros(1, dtype=bool), np.zeros(1), q, True, 0.0, sup.dt, s0, 0.0, 1.0,
+                0.0, 0.0, humans, sup._radii, one, sup._levers, robot.max_acceleration,
+                p.braking_share, p.human_speed, p.reaction_time, 0.0, 0.0, 0.0,
+                np.zeros((4, 1)), np.zeros((4, 1)), one, one, *sup._volume, VETO_TOL,
+                PLAN_SAMPLES, MARGIN_LIPSCHITZ, HOLD_TOL, False, True,
+            )  # fmt: skip
     if sup._volume is not None:
         sup._kern.element_margins(sup.robot.geometry, q, humans, np.zeros(1), *sup._volume)
     admissible(sup.robot, q, q, z, sup.dt)
