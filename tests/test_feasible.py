@@ -683,3 +683,119 @@ def test_exact_target_rules():
     assert F.exact_target(ArcSet.full(), 0.4, 4.0)[0] == pytest.approx(4.0 - TWO_PI)
     wrap = ArcSet([(3.0, -3.0)])
     assert F.exact_target(wrap, math.pi, -3.05)[0] == pytest.approx(-3.05)
+
+
+# =========================================================================== predicted positions
+
+#: Look-ahead motions of the predicted positions' scenes, m (scale of a 0.2 s look-ahead
+#: at up to 1.5 m/s), and the share of elements given no predicted position.
+PREDICTED_SHIFT = 0.3
+PREDICTED_NONE = 0.25
+#: Best margins on the report grid: the circle's elbow against the IK's key points.
+REPORT_TOL = 1e-9
+
+
+def _predicted_scene(rng, k, points=False):
+    """A random pose, obstacles near its elbow and their predicted positions (some
+    equal to the current ones: no predicted position)."""
+    q = random_q(rng)
+    obst = _random_obstacles(rng, ROBOT.key_points(q)[1], k, points)
+    ahead = obst + rng.normal(size=(k, *obst.shape[1:])) * PREDICTED_SHIFT
+    same = rng.random(k) < PREDICTED_NONE
+    ahead[same] = obst[same]
+    return q, obst, ahead
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_predicted_positions_equal_both_passed_as_elements(backend):
+    # The union's certificate gives what both positions as 2K elements give: the same
+    # arcs, and per element the intersection of its two positions' arcs.
+    rng = np.random.default_rng(31)
+    outcomes = set()
+    for case in range(12 if backend == "numba" else 4):
+        k = int(rng.integers(1, 6))
+        q, obst, ahead = _predicted_scene(rng, k, points=case % 4 == 3)
+        pose, config = ROBOT.fk(q), ROBOT.config(q)
+        radius = rng.uniform(0.0, 0.05, k) if case % 3 == 1 else None
+        both_r = None if radius is None else np.concatenate([radius, radius])
+        required = [0.0, 0.02, -0.01][case % 3]
+        kw = dict(backend=backend, tol=1e-4)
+        got = F.feasible_set(ROBOT, pose, obst, SAFETY, config, 0.05, required, radius=radius,
+                             predicted=ahead, **kw)  # fmt: skip
+        want = F.feasible_set(ROBOT, pose, np.concatenate([obst, ahead]), SAFETY, config, 0.05,
+                              required, radius=both_r, **kw)  # fmt: skip
+        assert got.arcs == want.arcs and got.clearance == want.clearance
+        assert got.joint_limits == want.joint_limits
+        assert len(got.element_arcs) == k
+        for j in range(k):
+            assert got.element_arcs[j] == want.element_arcs[j].intersect(want.element_arcs[k + j])
+        outcomes.add(
+            "empty" if got.clearance.is_empty else "full" if got.clearance.is_full else "partial"
+        )
+    assert "partial" in outcomes
+
+
+def test_predicted_positions_against_dense_brute_force():
+    # Where the folded set says clear, both positions keep the margin (dense sampling of
+    # the safety volume's margin), except within tol of a true boundary of one of them.
+    rng = np.random.default_rng(32)
+    alphas = np.linspace(-math.pi, math.pi, 20_001)
+    for case in range(5):
+        q, obst, ahead = _predicted_scene(rng, 3)
+        pose, config = ROBOT.fk(q), ROBOT.config(q)
+        required = [0.0, 0.02, -0.01][case % 3]
+        res = F.feasible_set(ROBOT, pose, obst, SAFETY, config, 0.0, required, TOL,
+                             predicted=ahead)  # fmt: skip
+        margins = np.minimum(
+            brute_margin(pose, obst, alphas, config), brute_margin(pose, ahead, alphas, config)
+        )
+        truth = np.all(margins >= required, axis=-1)
+        boundary = np.any(np.abs(margins - required) < MARGIN_EPS, axis=-1)
+        sep = F.element_clearance_arcs(ROBOT, pose, config, SAFETY, np.concatenate([obst, ahead]),
+                                       required, TOL)  # fmt: skip
+        bad = (res.clearance.contains(alphas) != truth) & ~boundary
+        assert not np.any(bad & ~near_boundary(alphas, sep, TOL)), case
+        for j, e in enumerate(res.element_arcs):
+            bad_j = (e.contains(alphas) != (margins[:, j] >= required)) & ~boundary
+            assert not np.any(bad_j & ~near_boundary(alphas, [sep[j], sep[3 + j]], TOL)), j
+
+
+def test_predicted_positions_best_margin_is_over_both():
+    rng = np.random.default_rng(33)
+    q, obst, ahead = _predicted_scene(rng, 4)
+    pose, config = ROBOT.fk(q), ROBOT.config(q)
+    res = F.feasible_set(ROBOT, pose, obst, SAFETY, config, predicted=ahead)
+    grid = np.linspace(-math.pi, math.pi, F._N_REPORT, endpoint=False)
+    both = np.minimum(brute_margin(pose, obst, grid, config), brute_margin(pose, ahead, grid,
+                                                                           config))  # fmt: skip
+    np.testing.assert_allclose(res.best_margin, both.max(axis=0), atol=REPORT_TOL)
+    np.testing.assert_array_equal(res.best_alpha, grid[np.argmax(both, axis=0)])
+
+
+def test_predicted_positions_equal_to_current_change_nothing():
+    rng = np.random.default_rng(34)
+    q, obst, _ = _predicted_scene(rng, 4)
+    pose, config = ROBOT.fk(q), ROBOT.config(q)
+    plain = F.feasible_set(ROBOT, pose, obst, SAFETY, config)
+    for backend in ("numba", "numpy"):
+        same = F.feasible_set(ROBOT, pose, obst, SAFETY, config, predicted=obst.copy(),
+                              backend=backend)  # fmt: skip
+        assert same.arcs == plain.arcs
+        assert all(a == b for a, b in zip(same.element_arcs, plain.element_arcs, strict=True))
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_predicted_positions_bad_input(backend):
+    q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0])
+    pose, obst = ROBOT.fk(q), np.full((2, 2, 3), 0.5)
+    with pytest.raises(InputError, match=r"predicted: expected the obstacles' shape \(2, 2, 3\)"):
+        F.feasible_set(ROBOT, pose, obst, SAFETY, predicted=np.zeros((3, 2, 3)), backend=backend)
+    bad = obst.copy()
+    bad[1, 0, 2] = math.nan
+    with pytest.raises(InputError, match="predicted: expected finite coordinates"):
+        F.feasible_set(ROBOT, pose, obst, SAFETY, predicted=bad, backend=backend)
+    with pytest.raises(InputError, match="predicted: expected real numbers"):
+        F.feasible_set(ROBOT, pose, obst, SAFETY, predicted=[["a"] * 3] * 2, backend=backend)
+    # points: a (K, 3) prediction of (K, 3) obstacles
+    pts = F.feasible_set(ROBOT, pose, obst[:, 0], SAFETY, predicted=obst[:, 0] + 0.1)
+    assert len(pts.element_arcs) == 2

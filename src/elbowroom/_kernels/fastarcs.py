@@ -568,19 +568,19 @@ def _cone_phi_min(s0, sd, ww, wd, dd, length, r0, r1):
 
 
 #: Bits of the per-cell mask of solids still to evaluate: upper-arm cone, forearm
-#: cone, elbow sphere.
+#: cone, elbow sphere; the next three bits are the same solids against the element's
+#: predicted position (``partner`` of :func:`clearance`), when it has one.
 ALL_TERMS = 7
+PAIR_TERMS = 63
 
 
 @_jit
-def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
-    """The three terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
+def _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask, out, o):
+    """The three terms of element ``k`` at the arm angle of (cos, sin) = (``ca``, ``sa``).
 
-    Only the terms whose bit is set in ``mask`` are written to ``out`` (3,);
-    returns their minimum (``inf`` for an empty mask). ``el`` (K, 11): X0.E
-    (3 sinusoid coefficients), D.E (3), |X0|^2, X0.D, |D|^2, X0.W, D.W.
+    Only the terms whose bit is set in ``mask`` (3 bits) are written, to
+    ``out[o:o + 3]``; returns their minimum (``inf`` for an empty mask).
     """
-    ca, sa = math.cos(alpha), math.sin(alpha)
     xe = el[k, 0] * ca + el[k, 1] * sa + el[k, 2]
     de = el[k, 3] * ca + el[k, 4] * sa + el[k, 5]
     pp, pd, dd = el[k, 6], el[k, 7], el[k, 8]
@@ -589,20 +589,42 @@ def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
     best = math.inf
     if mask & 1:
         v = _cone_phi_min(xe / l1, de / l1, pp, pd, dd, l1, r_min, r_max)
-        out[0] = v
+        out[o] = v
         best = v if v < best else best
     if mask & 2:
         v = _cone_phi_min(
             (el[k, 9] - xe - ew + l1 * l1) / l2, (el[k, 10] - de) / l2, ww2, wd2, dd, l2,
             r_max, r_min,
         )  # fmt: skip
-        out[1] = v
+        out[o + 1] = v
         best = v if v < best else best
     if mask & 4:
         t = -wd2 / (dd if dd > 0.0 else 1.0)
         t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         v = math.sqrt(max(ww2 + t * (2.0 * wd2 + t * dd), 0.0)) - r_max
-        out[2] = v
+        out[o + 2] = v
+        best = v if v < best else best
+    return best
+
+
+@_jit
+def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
+    """The terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
+
+    Only the terms whose bit is set in ``mask`` are written to ``out`` (6,): bits
+    0-2 of element ``k`` (row ``k`` of ``el``), bits 3-5 of its predicted position
+    (row ``K + k``, :func:`clearance`'s ``partner``); returns their minimum
+    (``inf`` for an empty mask). ``el`` (2K, 11): X0.E (3 sinusoid coefficients),
+    D.E (3), |X0|^2, X0.D, |D|^2, X0.W, D.W. The minimum over both positions is
+    the indicator of their union (a point clears both iff it clears each).
+    """
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    best = math.inf
+    if mask & ALL_TERMS:
+        best = _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask & ALL_TERMS, out, 0)
+    if mask > ALL_TERMS:
+        n_elem = el.shape[0] // 2
+        v = _terms_at(el, n_elem + k, ca, sa, ew, l1, l2, r_min, r_max, mask >> 3, out, 3)
         best = v if v < best else best
     return best
 
@@ -611,7 +633,8 @@ def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
 def segment_phi(el, k, alpha, ew, l1, l2, r_min, r_max):
     """``clearance._segment_phi`` of element ``k`` at one arm angle (all three terms)."""
     out = np.empty(3)
-    return _terms(el, k, alpha, ew, l1, l2, r_min, r_max, ALL_TERMS, out)
+    return _terms_at(el, k, math.cos(alpha), math.sin(alpha), ew, l1, l2, r_min, r_max,
+                     ALL_TERMS, out, 0)  # fmt: skip
 
 
 @_jit
@@ -657,7 +680,7 @@ def _dot3(a, b):
 
 
 @_jit
-def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b):
+def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b):
     """Certified {alpha : Phi_k >= 0} of one element in finest-grid integer cells.
 
     Depth-first halving from the whole circle (module docstring). A cell carries
@@ -671,16 +694,26 @@ def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_
     reference. Writes merged ``[lo, hi)`` integer cells to ``cells`` (n, 2) int64
     and returns ``(cells, n)``. Work arrays (depth = ``5 + 5 levels``): ``st_i``
     (depth + 3, 3) int64, the stack's (depth, index, term mask); ``st_a``, ``st_b``
-    (depth + 3, 3), its cells' term values at their two end points (the last row of
+    (depth + 3, 6), its cells' term values at their two end points (the last row of
     ``st_a`` is scratch).
+
+    With ``mask0 = PAIR_TERMS`` the element's predicted position (row ``K + k`` of
+    ``el``, Lipschitz bound ``lip2``) is refined in the same pass: its three terms
+    are three more bits of the mask, each certified with its own position's bound,
+    and a cell is feasible where all six are. Each position's decisions are the
+    ones its own refinement would take at that cell (the rules above, per
+    position: a midpoint label below ``CERT_SLACK`` decides that position's bits
+    only), so the result is the intersection of the two positions' certified sets,
+    found in one pass: where one position is certified infeasible, the other's
+    boundary is not refined (:func:`clearance`).
     """
     depth_max = COARSE_BITS + SPLIT_BITS * levels
     st_d, st_m = st_i[:, 0], st_i[:, 2]
     st_i = st_i[:, 1]
     mid = st_a[-1]
-    _terms(el, k, -PI, ew, l1, l2, r_min, r_max, ALL_TERMS, mid)
-    st_d[0], st_i[0], st_m[0] = 0, 0, ALL_TERMS
-    for j in range(3):  # -pi and pi are the same arm angle
+    _terms(el, k, -PI, ew, l1, l2, r_min, r_max, mask0, mid)
+    st_d[0], st_i[0], st_m[0] = 0, 0, mask0
+    for j in range(6):  # -pi and pi are the same arm angle
         st_a[0, j] = mid[j]
         st_b[0, j] = mid[j]
     top = 1
@@ -695,35 +728,50 @@ def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_
             good = v >= 0.0
         else:
             bound = lip * (0.5 * width)
-            if bound <= CERT_SLACK and d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
+            bound2 = lip2 * (0.5 * width)
+            bad = False
+            if d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
                 # below the rounding of the evaluation: the reference's midpoint label
-                v = _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
-                good = v >= 0.0
-            else:
-                bad = False
-                for j in range(3):
+                # (of each position whose bound is that small)
+                flat = 0
+                if bound <= CERT_SLACK:
+                    flat |= mask & ALL_TERMS
+                if bound2 <= CERT_SLACK:
+                    flat |= mask & (PAIR_TERMS - ALL_TERMS)
+                if flat:
+                    alpha = -PI + (i + 0.5) * width
+                    if flat & ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ALL_TERMS, mid)
+                        bad = v < 0.0
+                    if not bad and flat > ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ~ALL_TERMS, mid)
+                        bad = v < 0.0
+                    mask &= ~flat
+            if not bad:
+                for j in range(6):
                     if mask & (1 << j):
+                        b = bound if j < 3 else bound2
                         mean = 0.5 * (st_a[top, j] + st_b[top, j])
-                        if mean - bound > CERT_SLACK:
+                        if mean - b > CERT_SLACK:
                             mask &= ~(1 << j)
-                        elif mean + bound < -CERT_SLACK:
+                        elif mean + b < -CERT_SLACK:
                             bad = True
                             break
-                if bad:
-                    continue
-                if mask == 0:
-                    good = True
-                else:
-                    _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
-                    # right child (mid, b) below, left child (a, mid) on top
-                    st_d[top + 1], st_i[top + 1], st_m[top + 1] = d + 1, 2 * i, mask
-                    for j in range(3):
-                        st_a[top + 1, j] = st_a[top, j]
-                        st_b[top + 1, j] = mid[j]
-                        st_a[top, j] = mid[j]
-                    st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
-                    top += 2
-                    continue
+            if bad:
+                continue
+            if mask == 0:
+                good = True
+            else:
+                _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
+                # right child (mid, b) below, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1], st_m[top + 1] = d + 1, 2 * i, mask
+                for j in range(6):
+                    st_a[top + 1, j] = st_a[top, j]
+                    st_b[top + 1, j] = mid[j]
+                    st_a[top, j] = mid[j]
+                st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
+                top += 2
+                continue
         if good:
             shift = depth_max - d
             lo = i << shift
@@ -752,7 +800,17 @@ def finite(segs):
 
 
 @_jit
-def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
+def _same(segs, partner, k):
+    """Element ``k`` of ``partner`` is element ``k`` of ``segs`` (bit for bit)."""
+    for e in range(2):
+        for i in range(3):
+            if segs[k, e, i] != partner[k, e, i]:
+                return False
+    return True
+
+
+@_jit
+def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     """Per-element certified clearance arcs and their intersection.
 
     Parameters
@@ -764,6 +822,10 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
     r_min, r_max : cone radii with the required margin added, m
     l_phi : Lipschitz constant of the indicator per unit of distance from the axis
     levels : number of 32-way levels of the reference (its finest grid)
+    partner : (K, 2, 3) each element's predicted position, base frame, m, with the
+        same radius (``segs`` itself, or a row equal to the element's: none).
+        Element k then stands for the union of both positions: its arcs are the
+        intersection of the two positions' certified arcs (:func:`_refine`).
 
     Returns
     -------
@@ -777,7 +839,7 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
     off = np.zeros(n_elem + 1, dtype=np.int64)
     elem = np.empty((max(4 * n_elem, 4), 2))
     clear = np.empty((8, 2))
-    if not finite(segs):
+    if not finite(segs) or not finite(partner):
         return BAD_OBSTACLE, elem[:0], off, clear[:0], 0
     ok, ps, pw, u, centre, radius, v0, w0 = _circle(geom, f)
     if not ok:
@@ -796,39 +858,47 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
     tail = w - (cs + bv)
     l2 = math.sqrt(_dot3(tail, tail))
     ew = axial * math.sqrt(_dot3(w, w))
-    el = np.empty((n_elem, 11))
-    lips = np.empty(n_elem)
+    el = np.empty((2 * n_elem, 11))
+    lips = np.empty(2 * n_elem)
+    masks = np.empty(n_elem, dtype=np.int64)
     p0 = np.empty(3)
     dv = np.empty(3)
-    for k in range(n_elem):
+    for r in range(2 * n_elem):
+        k = r if r < n_elem else r - n_elem
+        src = segs if r < n_elem else partner
+        if r >= n_elem:
+            masks[k] = ALL_TERMS if _same(segs, partner, k) else PAIR_TERMS
+            if masks[k] == ALL_TERMS:
+                continue
         for i in range(3):
-            p0[i] = segs[k, 0, i] - ps[i]
-            dv[i] = segs[k, 1, i] - segs[k, 0, i]
-        el[k, 0], el[k, 1], el[k, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
-        el[k, 3], el[k, 4], el[k, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
-        el[k, 6], el[k, 7], el[k, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
-        el[k, 9], el[k, 10] = _dot3(p0, w), _dot3(dv, w)
+            p0[i] = src[k, 0, i] - ps[i]
+            dv[i] = src[k, 1, i] - src[k, 0, i]
+        el[r, 0], el[r, 1], el[r, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
+        el[r, 3], el[r, 4], el[r, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
+        el[r, 6], el[r, 7], el[r, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
+        el[r, 9], el[r, 10] = _dot3(p0, w), _dot3(dv, w)
         # _lipschitz: rho_max over the two end points
         rho = 0.0
         for e in range(2):
-            rx, ry, rz = segs[k, e, 0] - ps[0], segs[k, e, 1] - ps[1], segs[k, e, 2] - ps[2]
+            rx, ry, rz = src[k, e, 0] - ps[0], src[k, e, 1] - ps[1], src[k, e, 2] - ps[2]
             along = rx * u[0] + ry * u[1] + rz * u[2]
             px, py, pz = rx - along * u[0], ry - along * u[1], rz - along * u[2]
-            r = math.sqrt(px * px + py * py + pz * pz)
-            rho = r if r > rho else rho
-        lips[k] = l_phi * rho
+            rr = math.sqrt(px * px + py * py + pz * pz)
+            rho = rr if rr > rho else rho
+        lips[r] = l_phi * rho
     fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
     step = TWO_PI / fine
     cells = np.empty((16, 2), dtype=np.int64)
     scratch = np.empty((8, 2))
     size = COARSE_BITS + SPLIT_BITS * levels + 3  # the stack, plus the scratch row
     st_i = np.empty((size, 3), dtype=np.int64)
-    st_ab = np.empty((2, size, 3))
+    st_ab = np.empty((2, size, 6))
     total = 0
     for k in range(n_elem):
+        lip2 = lips[n_elem + k] if masks[k] == PAIR_TERMS else 0.0
         cells, n = _refine(
-            el, k, lips[k], ew, l1, l2, r_min + seg_radius[k], r_max + seg_radius[k], levels, cells,
-            st_i, st_ab[0], st_ab[1],
+            el, k, lips[k], lip2, masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1],
         )  # fmt: skip
         elem = _grow(elem, total + n)
         for j in range(n):
@@ -845,7 +915,7 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
 
 
 @_jit
-def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels):
+def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     """Everything :func:`~elbowroom.safety.feasible.feasible_set` needs, in one call.
 
     Returns ``(status, iv, info)``: ``status`` the IK status at alpha = 0
@@ -854,11 +924,12 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
     element sets, one after the other; ``info`` (int64) their counts
     ``[nj, nc, na]``, the element offsets into the element part (K + 1) and per
     element a flag (1: empty, 2: full circle, 0: neither). Two arrays instead of
-    seven: each returned array costs numba a boxing.
+    seven: each returned array costs numba a boxing. ``partner``: each element's
+    predicted position, as in :func:`clearance` (``segs`` for none).
     """
     n_elem = segs.shape[0]
     info = np.zeros(3 + 2 * n_elem + 1, dtype=np.int64)
-    if not finite(segs):
+    if not finite(segs) or not finite(partner):
         return BAD_OBSTACLE, np.empty((0, 2)), info
     per_joint = np.empty((7, JCAP, 2))
     counts = np.zeros(7, dtype=np.int64)
@@ -866,7 +937,9 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
     status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
     if status == UNREACHABLE:
         return status, np.empty((0, 2)), info
-    cst, elem, off, clear, nc = clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels)
+    cst, elem, off, clear, nc = clearance(
+        geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner
+    )
     if cst != 0:
         return cst, np.empty((0, 2)), info
     arcs = np.empty((max(nc, nj) + 2, 2))

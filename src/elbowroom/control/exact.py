@@ -166,25 +166,27 @@ class ExactMethod(ArmAngleMethod):
         state = filt.state
         alpha_prev, alpha_prev2 = state.y1, state.y2
         radius = ctx.radius  # (K,) capsule radii or None
-        guard, guard_radius = segs, radius
+        ahead = None
         prev = self._prev_segs
         if self.lookahead > 0.0 and prev is not None and prev.shape == segs.shape and segs.size:
             # Also keep clear of where each element will be after `lookahead` seconds
             # at its current velocity: the elbow leaves before the arc closes on it.
+            # Each element stands for both positions (feasible_set's `predicted`: the
+            # same arcs as both passed as elements, in one refinement); a position out
+            # of range is replaced by the current one (which costs nothing).
             ahead = segs + (segs - prev) * (self.lookahead / self.dt)
             # (max over a flat view: the same test as np.all(..., axis=(1, 2)), cheaper)
             near = np.abs(ahead).reshape(ahead.shape[0], 6).max(axis=1) <= self.max_range
-            guard = np.concatenate([segs, ahead[near]])
-            if radius is not None:
-                guard_radius = np.concatenate([radius, radius[near]])
+            if not near.all():
+                ahead[~near] = segs[~near]
         self._prev_segs = segs
         fs = feasible_set(
-            robot, pose, guard, self.safety, cfg, self.joint_margin, self.required_margin,
-            self.arc_tol, radius=guard_radius,
+            robot, pose, segs, self.safety, cfg, self.joint_margin, self.required_margin,
+            self.arc_tol, radius=radius, predicted=ahead,
         )  # fmt: skip
         if (
             fs.arcs.is_empty
-            and (guard is not segs or self.required_margin > 0.0)
+            and (ahead is not None or self.required_margin > 0.0)
             and not (fs.joint_limits.is_empty and not fs.clearance.is_empty)
         ):
             # The buffer (or the predicted positions) leaves nothing within the joint

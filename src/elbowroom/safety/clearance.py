@@ -422,7 +422,7 @@ def _fast_clearance(fa, robot, flange, safety, segs, required, tol, radius=None)
     """(element intervals, offsets (K + 1) list, clearance intervals) from the kernel."""
     status, elem, off, clear, _ = fa.clearance(
         robot.geometry, flange, segs, _zero_radius(segs, radius), safety.r_min + required,
-        safety.r_max + required, _l_phi(robot, safety), _levels(tol),
+        safety.r_max + required, _l_phi(robot, safety), _levels(tol), segs,
     )  # fmt: skip
     if status == _k.IKStatus.UNREACHABLE:
         raise _unreachable(flange)

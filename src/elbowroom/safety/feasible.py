@@ -26,6 +26,28 @@ reference's finest grid, labels the same leaves by the same midpoints and so
 returns the same intervals up to the last-bit rounding of sin/cos
 (``tests/test_fastarcs.py``).
 
+Predicted positions
+-------------------
+``feasible_set(..., predicted=...)`` lets one element stand for its current position
+:math:`A` and its predicted one :math:`B` (same radius). The margin of the union
+:math:`A \cup B` is the smaller of the two margins (a distance to a union is the
+minimum of the distances), so its indicator is :math:`\min(\Phi_A, \Phi_B)`
+(:mod:`~elbowroom.safety.clearance`) and its feasible set is
+:math:`\{\Phi_A \ge 0\} \cap \{\Phi_B \ge 0\}`. A lower bound of the minimum
+over a cell is the minimum of the two lower bounds (:math:`\Phi_A - L_A h`,
+:math:`\Phi_B - L_B h`, each with its own :math:`L = L_\phi \rho_{max}`), so
+certifying the union cell by cell is conservative exactly where certifying each
+position is: a cell is certified feasible when both positions are, infeasible when
+either is. The compiled branch and bound (``_kernels.fastarcs._refine``) keeps the six
+terms (three solids per position) in one mask and takes for each position the
+decision that position's own refinement would take at that cell, so a finest leaf
+is feasible iff it is for both: the intersection of the two certified sets, with the
+same guarantee (every misclassified angle within ``tol / 2`` of a true boundary of
+one of the two). It saves the refinement of one position's boundary wherever the
+other is certified infeasible. ``tests/test_feasible.py`` checks the result against
+the two positions passed separately and against dense sampling of the margin with
+:class:`~elbowroom.safety.volume.SafetyVolume`.
+
 References
 ----------
 .. [1] Shimizu, M. et al. (2008). Analytical inverse kinematic computation for
@@ -41,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import finite_scalar, positive_scalar
+from .._checks import finite_scalar, numeric_array, positive_scalar
 from .._kernels import BACKENDS
 from ..errors import InputError
 from ..kinematics import closed_form as _k
@@ -212,6 +234,7 @@ def feasible_set(
     *,
     backend: str = "auto",
     radius=None,
+    predicted=None,
 ) -> FeasibleResult:
     """Arm angles that keep every obstacle element clear and every joint within limits.
 
@@ -235,6 +258,16 @@ def feasible_set(
         Compiled or reference code (module docstring, "Backends"); the same arcs.
     radius : array, shape (K,), optional
         Per-element radii, m (capsules and spheres, :func:`clearance_arcs`).
+    predicted : array, shape (K, 2, 3) or (K, 3), optional
+        Where each element will be (e.g. after a look-ahead time at its current
+        velocity), base frame, m, same shape as ``obstacles``, same radii. Element
+        k then stands for both positions: its arcs (``element_arcs[k]``) are the
+        arm angles at which both keep the margin, which is the intersection of the
+        two positions' certified arcs (module docstring, "Predicted positions"); a row equal to
+        the element's own costs nothing. The result is the one of both positions
+        passed as 2K elements, up to the per-element diagnostics (K of them, each
+        over both positions) and a zero-width arc where one position's certified
+        set ends exactly where the other's begins.
 
     Returns
     -------
@@ -244,6 +277,8 @@ def feasible_set(
     ------
     UnreachableError
         If the pose is out of reach.
+    InputError
+        ``predicted: ...`` if it is not of the obstacles' shape or not finite.
     """
     fa = _kernels(backend)
     if fa is not None:
@@ -252,25 +287,49 @@ def feasible_set(
         )
         margin = positive_scalar(joint_margin, "joint_margin", allow_zero=True)
         rad = as_radius(radius, segs.shape[0])
+        ahead = _as_predicted(predicted, segs)
         if _levels(res) <= _MAX_FAST_LEVELS:
-            return _fast_feasible(fa, robot, flange, config, safety, segs, margin, req, res, rad)
+            return _fast_feasible(
+                fa, robot, flange, config, safety, segs, margin, req, res, rad, ahead
+            )
     pose, config, segs, required, tol = _prepare_clearance(
         robot, pose, config, safety, obstacles, required, tol
     )
     rad = as_radius(radius, segs.shape[0])
+    ahead = _as_predicted(predicted, segs)
     joint_margin = positive_scalar(joint_margin, "joint_margin", allow_zero=True)
     joints = ArcSet.full()
     for arcs in _joint_arcs(robot, _joint_sinusoids(robot, pose, config), joint_margin):
         joints = joints.intersect(arcs)
     elements = tuple(_element_arcs(robot, pose, safety, segs, required, tol, rad))
+    if ahead is not None:  # the reference of the union: both positions, intersected
+        later = _element_arcs(robot, pose, safety, ahead, required, tol, rad)
+        elements = tuple(a.intersect(b) for a, b in zip(elements, later, strict=True))
     clear = ArcSet.full()
     for arcs in elements:
         clear = clear.intersect(arcs)
     flange = robot._flange(pose)
     return _result(
         robot.geometry, flange, safety, segs, clear.intersect(joints), clear, joints, elements,
-        radius=rad,
+        radius=rad, predicted=ahead,
     )  # fmt: skip
+
+
+def _as_predicted(predicted, segs: np.ndarray) -> np.ndarray | None:
+    """``predicted`` as C-contiguous float64 segments of ``segs``' shape, or None."""
+    if predicted is None:
+        return None
+    arr = numeric_array(predicted, "predicted")
+    if arr.ndim == 2 and arr.shape[1:] == (3,):
+        arr = np.repeat(arr[:, None, :], 2, axis=1)
+    if arr.shape != segs.shape:
+        raise InputError(
+            f"predicted: expected the obstacles' shape {segs.shape} (or (K, 3) points), "
+            f"got {np.shape(predicted)}"
+        )
+    if not np.isfinite(arr).all():
+        raise InputError("predicted: expected finite coordinates, got NaN or Inf")
+    return np.ascontiguousarray(arr, dtype=np.float64)
 
 
 def _limits(robot, margin: float) -> tuple[np.ndarray, np.ndarray]:
@@ -295,11 +354,14 @@ _LIMITS_KEPT = 16
 _LIMITS: dict = {}
 
 
-def _fast_feasible(fa, robot, flange, config, safety, segs, margin, required, tol, radius=None):
+def _fast_feasible(
+    fa, robot, flange, config, safety, segs, margin, required, tol, radius=None, predicted=None
+):
     lo, hi = _limits(robot, margin)
     status, iv, info = fa.feasible(
         robot.geometry, flange, config, lo, hi, segs, _zero_radius(segs, radius),
         safety.r_min + required, safety.r_max + required, _l_phi(robot, safety), _levels(tol),
+        segs if predicted is None else predicted,
     )  # fmt: skip
     if status == _k.IKStatus.UNREACHABLE:
         raise _unreachable(flange)
@@ -310,13 +372,13 @@ def _fast_feasible(fa, robot, flange, config, safety, segs, margin, required, to
     elements = _Deferred(lambda: tuple(_split(iv[e0:], off.tolist())))
     return _result(
         robot.geometry, flange, safety, segs, _arcset(iv[nj + nc : e0]), _arcset(iv[nj : nj + nc]),
-        _arcset(iv[:nj]), elements, flags == 1, flags != 2, radius,
+        _arcset(iv[:nj]), elements, flags == 1, flags != 2, radius, predicted,
     )  # fmt: skip
 
 
 def _result(
     geometry, flange, safety, segs, arcs, clear, joints, elements, blocked=None, binding=None,
-    radius=None,
+    radius=None, predicted=None,
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
@@ -337,8 +399,9 @@ def _result(
         reason = "combined"
 
     diag = _Diagnostics(  # arrays may be reused
-        geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy()
-    )
+        geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy(),
+        None if predicted is None else predicted.copy(),
+    )  # fmt: skip
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
         _Deferred(diag.margin), _Deferred(diag.alpha),
@@ -377,16 +440,20 @@ def _offending(res: FeasibleResult) -> int:
     return int(np.argmin(np.where(res.binding, res.best_margin, np.inf)))
 
 
-def _best_margins(geometry, flange, safety, segs, radius=None):
-    """Largest safety margin of each element over a grid of arm angles (K,), and where."""
+def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None):
+    """Largest safety margin of each element over a grid of arm angles (K,), and where
+    (with ``predicted``: of the smaller of its two positions' margins)."""
     if segs.shape[0] == 0:
         return np.empty(0), np.empty(0)
     circle = _flange_circle(geometry, flange)
     alpha = np.linspace(-math.pi, math.pi, _N_REPORT, endpoint=False)
     elbow = circle.elbow(alpha)
-    res = safety.segment_margin(circle.shoulder, elbow, circle.wrist, segs[None], radius)
-    best = np.argmax(res.margin, axis=0)
-    return res.margin[best, np.arange(segs.shape[0])], alpha[best]
+    margin = safety.segment_margin(circle.shoulder, elbow, circle.wrist, segs[None], radius).margin
+    if predicted is not None:
+        later = safety.segment_margin(circle.shoulder, elbow, circle.wrist, predicted[None], radius)
+        margin = np.minimum(margin, later.margin)
+    best = np.argmax(margin, axis=0)
+    return margin[best, np.arange(segs.shape[0])], alpha[best]
 
 
 def exact_target(fset: ArcSet, alpha_f: float, preferred: float) -> tuple[float, bool]:
