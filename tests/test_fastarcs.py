@@ -392,3 +392,74 @@ def test_component_and_nearest_examples():
     assert s.nearest(2.2) == 3.0 and s.nearest(-2.0) == -3.0 and s.nearest(0.25) == 0.25
     assert s.nearest(2.0) == 1.0  # a tie: the first stored end point, as np.argmin
     assert ArcSet.full().component(1.0) == (-math.pi, math.pi)
+
+
+# =========================================================================== all elements at once
+
+#: Cases of the all-elements branch and bound against the per-element one.
+N_UNION_CASES = 300
+
+
+def _kernel_args(pose, segs, tol, required, radius, predicted):
+    flange = ROBOT._flange(pose)
+    return (
+        ROBOT.geometry, flange, segs, radius, SAFETY.r_min + required, SAFETY.r_max + required,
+        F._l_phi(ROBOT, SAFETY), F._levels(tol), predicted,
+    )  # fmt: skip
+
+
+def _proper(iv: np.ndarray) -> np.ndarray:
+    """Intervals without zero-width ones (a point where two closed sets touch)."""
+    return iv[iv[:, 1] > iv[:, 0]]
+
+
+@needs_numba
+def test_union_kernel_is_the_intersection_of_the_element_sets():
+    # Bit for bit the intersection of the per-element sets (fastarcs.clearance), on the
+    # random kinds of _random_case plus crowds of up to 40 overlapping elements, capsule
+    # radii and predicted positions.
+    rng = np.random.default_rng(20261217)
+    seen = {"partial": 0, "pairs": 0, "crowd": 0}
+    for case in range(N_UNION_CASES):
+        pose, obst, _, tol, required, _ = _random_case(rng)
+        segs = np.ascontiguousarray(F._fast_obstacles(FA, obst))
+        if case % 3 == 2:  # a crowd: copies of the elements shifted by 5-40 cm
+            src = rng.integers(0, max(1, len(segs)), size=int(rng.integers(8, 40)))
+            base = segs if len(segs) else np.zeros((1, 2, 3))
+            shift = rng.normal(size=(src.size, 1, 3)) * rng.uniform(0.05, 0.4, (src.size, 1, 1))
+            segs = np.ascontiguousarray(base[src] + shift)
+            seen["crowd"] += 1
+        k = len(segs)
+        radius = rng.uniform(0.0, 0.05, k) if case % 4 == 1 else np.zeros(k)
+        predicted = segs.copy()
+        if case % 2:
+            moved = rng.random(k) < 0.7
+            predicted[moved] += rng.normal(size=(int(moved.sum()), 1, 3)) * 0.1
+            seen["pairs"] += int(moved.any())
+        args = _kernel_args(pose, segs, tol, required, radius, predicted)
+        status, clear, n = FA.union_clearance(*args)
+        ref_status, _, _, ref_clear, _ = FA.clearance(*args)
+        assert status == ref_status, case
+        if status != 0:
+            continue
+        np.testing.assert_array_equal(clear, _proper(ref_clear), err_msg=f"case {case}")
+        seen["partial"] += 0 < n and not ArcSet._from_canonical(clear).is_full
+    assert seen["partial"] > 50 and seen["pairs"] > 50 and seen["crowd"] > 50
+
+
+@needs_numba
+def test_union_kernel_degenerate_inputs():
+    q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0])
+    pose = ROBOT.fk(q)
+    empty = np.empty((0, 2, 3))
+    status, clear, n = FA.union_clearance(*_kernel_args(pose, empty, 1e-4, 0.0, np.empty(0), empty))
+    assert status == 0 and n == 1 and clear.tolist() == [[-math.pi, math.pi]]
+    segs = np.full((1, 2, 3), 0.5)
+    bad = segs.copy()
+    bad[0, 1, 1] = math.inf
+    args = _kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), bad)
+    assert FA.union_clearance(*args)[0] == FA.BAD_OBSTACLE
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0.0, 0.3]
+    args = (ROBOT.geometry, far, *_kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), segs)[2:])
+    assert FA.union_clearance(*args)[0] == K.IKStatus.UNREACHABLE

@@ -810,6 +810,61 @@ def _same(segs, partner, k):
 
 
 @_jit
+def _table(geom, f, segs, partner, l_phi):
+    """The alpha-independent scalars of ``clearance._elements`` and ``_lipschitz``.
+
+    Returns ``(ok, el, lips, masks, ew, l1, l2)``: ``ok`` False if the wrist is out of
+    reach; ``el`` (2K, 11) the rows of :func:`_terms` (row ``K + k``: element k's
+    predicted position, filled only where it has one), ``lips`` (2K,) their
+    Lipschitz bounds, ``masks`` (K,) the initial term mask of each element
+    (``PAIR_TERMS`` with a predicted position, else ``ALL_TERMS``).
+    """
+    n_elem = segs.shape[0]
+    el = np.empty((2 * n_elem, 11))
+    lips = np.zeros(2 * n_elem)
+    masks = np.empty(n_elem, dtype=np.int64)
+    ok, ps, pw, u, centre, radius, v0, w0 = _circle(geom, f)
+    if not ok:
+        return False, el, lips, masks, 0.0, 0.0, 0.0
+    w = pw - ps
+    cs = centre - ps
+    axial = _dot3(cs, u)
+    bv = radius * v0
+    bw = radius * w0
+    bu = axial * u
+    l1 = math.hypot(axial, radius)
+    tail = w - (cs + bv)
+    l2 = math.sqrt(_dot3(tail, tail))
+    ew = axial * math.sqrt(_dot3(w, w))
+    p0 = np.empty(3)
+    dv = np.empty(3)
+    for r in range(2 * n_elem):
+        k = r if r < n_elem else r - n_elem
+        src = segs if r < n_elem else partner
+        if r >= n_elem:
+            masks[k] = ALL_TERMS if _same(segs, partner, k) else PAIR_TERMS
+            if masks[k] == ALL_TERMS:
+                continue
+        for i in range(3):
+            p0[i] = src[k, 0, i] - ps[i]
+            dv[i] = src[k, 1, i] - src[k, 0, i]
+        el[r, 0], el[r, 1], el[r, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
+        el[r, 3], el[r, 4], el[r, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
+        el[r, 6], el[r, 7], el[r, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
+        el[r, 9], el[r, 10] = _dot3(p0, w), _dot3(dv, w)
+        # _lipschitz: rho_max over the two end points
+        rho = 0.0
+        for e in range(2):
+            rx, ry, rz = src[k, e, 0] - ps[0], src[k, e, 1] - ps[1], src[k, e, 2] - ps[2]
+            along = rx * u[0] + ry * u[1] + rz * u[2]
+            px, py, pz = rx - along * u[0], ry - along * u[1], rz - along * u[2]
+            rr = math.sqrt(px * px + py * py + pz * pz)
+            rho = rr if rr > rho else rho
+        lips[r] = l_phi * rho
+    return True, el, lips, masks, ew, l1, l2
+
+
+@_jit
 def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     """Per-element certified clearance arcs and their intersection.
 
@@ -841,51 +896,12 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     clear = np.empty((8, 2))
     if not finite(segs) or not finite(partner):
         return BAD_OBSTACLE, elem[:0], off, clear[:0], 0
-    ok, ps, pw, u, centre, radius, v0, w0 = _circle(geom, f)
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
     if not ok:
         return UNREACHABLE, elem[:0], off, clear[:0], 0
     n_clear = _set_full(clear)
     if n_elem == 0:
         return 0, elem[:0], off, clear[:n_clear], n_clear
-    # _elements
-    w = pw - ps
-    cs = centre - ps
-    axial = _dot3(cs, u)
-    bv = radius * v0
-    bw = radius * w0
-    bu = axial * u
-    l1 = math.hypot(axial, radius)
-    tail = w - (cs + bv)
-    l2 = math.sqrt(_dot3(tail, tail))
-    ew = axial * math.sqrt(_dot3(w, w))
-    el = np.empty((2 * n_elem, 11))
-    lips = np.empty(2 * n_elem)
-    masks = np.empty(n_elem, dtype=np.int64)
-    p0 = np.empty(3)
-    dv = np.empty(3)
-    for r in range(2 * n_elem):
-        k = r if r < n_elem else r - n_elem
-        src = segs if r < n_elem else partner
-        if r >= n_elem:
-            masks[k] = ALL_TERMS if _same(segs, partner, k) else PAIR_TERMS
-            if masks[k] == ALL_TERMS:
-                continue
-        for i in range(3):
-            p0[i] = src[k, 0, i] - ps[i]
-            dv[i] = src[k, 1, i] - src[k, 0, i]
-        el[r, 0], el[r, 1], el[r, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
-        el[r, 3], el[r, 4], el[r, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
-        el[r, 6], el[r, 7], el[r, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
-        el[r, 9], el[r, 10] = _dot3(p0, w), _dot3(dv, w)
-        # _lipschitz: rho_max over the two end points
-        rho = 0.0
-        for e in range(2):
-            rx, ry, rz = src[k, e, 0] - ps[0], src[k, e, 1] - ps[1], src[k, e, 2] - ps[2]
-            along = rx * u[0] + ry * u[1] + rz * u[2]
-            px, py, pz = rx - along * u[0], ry - along * u[1], rz - along * u[2]
-            rr = math.sqrt(px * px + py * py + pz * pz)
-            rho = rr if rr > rho else rho
-        lips[r] = l_phi * rho
     fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
     step = TWO_PI / fine
     cells = np.empty((16, 2), dtype=np.int64)
@@ -895,9 +911,8 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     st_ab = np.empty((2, size, 6))
     total = 0
     for k in range(n_elem):
-        lip2 = lips[n_elem + k] if masks[k] == PAIR_TERMS else 0.0
         cells, n = _refine(
-            el, k, lips[k], lip2, masks[k], ew, l1, l2, r_min + seg_radius[k],
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
             r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1],
         )  # fmt: skip
         elem = _grow(elem, total + n)
@@ -912,6 +927,226 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
         total += n
         off[k + 1] = total
     return 0, elem[:total], off, clear[:n_clear], n_clear
+
+
+@_jit
+def _cell_terms(el, k, mask, ca, sa, ew, l1, l2, r_lo, r_hi, out):
+    """The terms of element ``k`` (``mask``: 6 bits, :func:`_terms`) at the arm angle of
+    (cos, sin) = (``ca``, ``sa``) into ``out`` (6,); returns their minimum."""
+    best = math.inf
+    if mask & ALL_TERMS:
+        best = _terms_at(el, k, ca, sa, ew, l1, l2, r_lo, r_hi, mask & ALL_TERMS, out, 0)
+    if mask > ALL_TERMS:
+        v = _terms_at(el, el.shape[0] // 2 + k, ca, sa, ew, l1, l2, r_lo, r_hi, mask >> 3, out, 3)
+        best = v if v < best else best
+    return best
+
+
+@_jit
+def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
+    """Certified {alpha : Phi_k >= 0 for every k} in finest-grid integer cells.
+
+    :func:`_refine` of all elements in one depth-first pass: a cell carries every
+    element's term mask and end-point values; each element takes at the cell the
+    decision its own :func:`_refine` would take (certified feasible: its bits are
+    dropped; certified infeasible or labelled infeasible below ``CERT_SLACK``: the
+    cell is infeasible), the cell is feasible when no element is left and split
+    otherwise, and a leaf is feasible iff every element left is at its midpoint.
+    So a leaf is feasible iff it is in every element's certified set: the result
+    is the intersection of the elements' sets (of :func:`clearance`), up to a
+    zero-width arc where one element's set ends exactly where another's begins
+    (a point the intersection of closed intervals keeps), found without refining
+    the boundaries of an element inside another element's certified infeasible
+    arcs. ``r_lo``, ``r_hi`` (K,) the elements' cone radii with the margin and their
+    radii added. Writes merged ``[lo, hi)`` cells to ``cells`` (n, 2) int64 and
+    returns ``(cells, n)``.
+    """
+    n_elem = masks.shape[0]
+    depth_max = COARSE_BITS + SPLIT_BITS * levels
+    size = depth_max + 3
+    st_d = np.empty(size, dtype=np.int64)
+    st_i = np.empty(size, dtype=np.int64)
+    st_m = np.empty((size, n_elem), dtype=np.int64)
+    st_a = np.empty((size, n_elem, 6))
+    st_b = np.empty((size, n_elem, 6))
+    mid = np.empty((n_elem, 6))
+    ca, sa = math.cos(-PI), math.sin(-PI)
+    for k in range(n_elem):
+        _cell_terms(el, k, masks[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+        st_m[0, k] = masks[k]
+        for j in range(6):  # -pi and pi are the same arm angle
+            st_a[0, k, j] = mid[k, j]
+            st_b[0, k, j] = mid[k, j]
+    st_d[0], st_i[0] = 0, 0
+    top = 1
+    n = 0
+    while top > 0:
+        top -= 1
+        d, i = st_d[top], st_i[top]
+        m = st_m[top]
+        width = TWO_PI / float(np.int64(1) << d)
+        alpha = -PI + (i + 0.5) * width
+        good = False
+        if d == depth_max:  # a leaf: the sign at its midpoint
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            v = math.inf
+            for k in range(n_elem):
+                if m[k]:
+                    w = _cell_terms(el, k, m[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    v = w if w < v else v
+            good = v >= 0.0
+        else:
+            half = 0.5 * width
+            ref_level = d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0
+            have_cs = False
+            bad = False
+            active = 0
+            for k in range(n_elem):
+                mk = m[k]
+                if mk == 0:
+                    continue
+                bound = lips[k] * half
+                bound2 = lips[n_elem + k] * half
+                if ref_level:
+                    # below the rounding of the evaluation: the reference's midpoint
+                    # label (of each position whose bound is that small)
+                    flat = 0
+                    if bound <= CERT_SLACK:
+                        flat |= mk & ALL_TERMS
+                    if bound2 <= CERT_SLACK:
+                        flat |= mk & (PAIR_TERMS - ALL_TERMS)
+                    if flat:
+                        if not have_cs:
+                            ca, sa = math.cos(alpha), math.sin(alpha)
+                            have_cs = True
+                        if flat & ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if not bad and flat > ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ~ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if bad:
+                            break
+                        mk &= ~flat
+                for j in range(6):
+                    if mk & (1 << j):
+                        b = bound if j < 3 else bound2
+                        mean = 0.5 * (st_a[top, k, j] + st_b[top, k, j])
+                        if mean - b > CERT_SLACK:
+                            mk &= ~(1 << j)
+                        elif mean + b < -CERT_SLACK:
+                            bad = True
+                            break
+                if bad:
+                    break
+                m[k] = mk
+                if mk:
+                    active += 1
+            if bad:
+                continue
+            if active == 0:
+                good = True
+            else:
+                if not have_cs:
+                    ca, sa = math.cos(alpha), math.sin(alpha)
+                # right child (mid, b) stays in this row, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1] = d + 1, 2 * i
+                st_d[top], st_i[top] = d + 1, 2 * i + 1
+                for k in range(n_elem):
+                    mk = m[k]
+                    st_m[top + 1, k] = mk
+                    if mk == 0:
+                        continue
+                    _cell_terms(el, k, mk, ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    for j in range(6):
+                        st_a[top + 1, k, j] = st_a[top, k, j]
+                        st_b[top + 1, k, j] = mid[k, j]
+                        st_a[top, k, j] = mid[k, j]
+                top += 2
+                continue
+        if good:
+            shift = depth_max - d
+            lo = i << shift
+            hi = (i + 1) << shift
+            if n > 0 and cells[n - 1, 1] == lo:
+                cells[n - 1, 1] = hi
+            else:
+                if n >= cells.shape[0]:
+                    grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
+                    grown[:n] = cells[:n]
+                    cells = grown
+                cells[n, 0] = lo
+                cells[n, 1] = hi
+                n += 1
+    return cells, n
+
+
+@_jit
+def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """The intersection of :func:`clearance`'s element arcs, without the element arcs.
+
+    The same arguments as :func:`clearance` (``partner``: ``segs`` for none); one
+    branch and bound over all elements (:func:`_refine_all`). Returns
+    ``(status, clear, n_clear)``: status 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``, the
+    intervals (n_clear, 2) (the full circle for K = 0).
+    """
+    n_elem = segs.shape[0]
+    clear = np.empty((8, 2))
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, clear[:0], 0
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, clear[:0], 0
+    if n_elem == 0:
+        n_clear = _set_full(clear)
+        return 0, clear[:n_clear], n_clear
+    r_lo = np.empty(n_elem)
+    r_hi = np.empty(n_elem)
+    for k in range(n_elem):
+        r_lo[k] = r_min + seg_radius[k]
+        r_hi[k] = r_max + seg_radius[k]
+    cells = np.empty((16, 2), dtype=np.int64)
+    cells, n = _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells)
+    fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
+    step = TWO_PI / fine
+    clear = _grow(clear, n)
+    for j in range(n):
+        clear[j, 0] = max(-PI + cells[j, 0] * step, -PI)
+        clear[j, 1] = PI if float(cells[j, 1]) == fine else min(-PI + cells[j, 1] * step, PI)
+    return 0, clear[:n], n
+
+
+@_jit
+def feasible_union(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels,
+                   partner):  # fmt: skip
+    """The arcs of :func:`feasible` without the element sets (:func:`union_clearance`).
+
+    Returns ``(status, iv, counts)``: ``iv`` the joint-limit set, the clearance set and
+    their intersection one after the other, ``counts`` (3,) int64 their counts.
+    """
+    counts = np.zeros(3, dtype=np.int64)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, np.empty((0, 2)), counts
+    per_joint = np.empty((7, JCAP, 2))
+    jc = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, jc, joints)
+    if status == UNREACHABLE:
+        return status, np.empty((0, 2)), counts
+    cst, clear, nc = union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
+                                     partner)  # fmt: skip
+    if cst != 0:
+        return cst, np.empty((0, 2)), counts
+    arcs = np.empty((max(nc, nj) + 2, 2))
+    arcs, na = intersect(clear, nc, joints, nj, arcs)
+    iv = np.empty((nj + nc + na, 2))
+    iv[:nj] = joints[:nj]
+    iv[nj : nj + nc] = clear
+    iv[nj + nc :] = arcs[:na]
+    counts[0], counts[1], counts[2] = nj, nc, na
+    return status, iv, counts
 
 
 @_jit

@@ -186,9 +186,11 @@ class FeasibleResult:
         (built when first read on the compiled path).
     blocked : ndarray of bool, shape (K,)
         Element k alone leaves no feasible angle (at the wrist, the tool or the
-        shoulder, where alpha cannot help).
+        shoulder, where alpha cannot help). On the compiled path built with
+        ``element_arcs`` (when first read, or at once for an infeasible result).
     binding : ndarray of bool, shape (K,)
-        Element k removes some angles (its arcs are not the full circle).
+        Element k removes some angles (its arcs are not the full circle); as
+        ``blocked``.
     best_margin, best_alpha : ndarray, shape (K,)
         The largest safety margin of element k over arm angles and where, m and
         rad: maximum over a grid of 128 angles (informational; a lower bound).
@@ -209,8 +211,8 @@ class FeasibleResult:
     clearance: ArcSet
     joint_limits: ArcSet
     element_arcs: tuple[ArcSet, ...] = _LazyField()  # type: ignore[assignment]
-    blocked: np.ndarray
-    binding: np.ndarray
+    blocked: np.ndarray = _LazyField()  # type: ignore[assignment]
+    binding: np.ndarray = _LazyField()  # type: ignore[assignment]
     best_margin: np.ndarray = _LazyField()  # type: ignore[assignment]
     best_alpha: np.ndarray = _LazyField()  # type: ignore[assignment]
     offending: int = _LazyField()  # type: ignore[assignment]
@@ -287,7 +289,7 @@ def feasible_set(
         )
         margin = positive_scalar(joint_margin, "joint_margin", allow_zero=True)
         rad = as_radius(radius, segs.shape[0])
-        ahead = _as_predicted(predicted, segs)
+        ahead = _as_predicted(predicted, segs, check_finite=False)  # the kernel checks
         if _levels(res) <= _MAX_FAST_LEVELS:
             return _fast_feasible(
                 fa, robot, flange, config, safety, segs, margin, req, res, rad, ahead
@@ -315,10 +317,19 @@ def feasible_set(
     )  # fmt: skip
 
 
-def _as_predicted(predicted, segs: np.ndarray) -> np.ndarray | None:
-    """``predicted`` as C-contiguous float64 segments of ``segs``' shape, or None."""
+def _as_predicted(predicted, segs: np.ndarray, check_finite: bool = True) -> np.ndarray | None:
+    """``predicted`` as C-contiguous float64 segments of ``segs``' shape, or None
+    (``check_finite=False``: the compiled kernel checks them, InputError from its status)."""
     if predicted is None:
         return None
+    if (
+        not check_finite
+        and type(predicted) is np.ndarray
+        and predicted.dtype == np.float64
+        and predicted.shape == segs.shape
+        and predicted.flags.c_contiguous
+    ):
+        return predicted
     arr = numeric_array(predicted, "predicted")
     if arr.ndim == 2 and arr.shape[1:] == (3,):
         arr = np.repeat(arr[:, None, :], 2, axis=1)
@@ -357,23 +368,68 @@ _LIMITS: dict = {}
 def _fast_feasible(
     fa, robot, flange, config, safety, segs, margin, required, tol, radius=None, predicted=None
 ):
+    """:func:`feasible_set` on the compiled path: the arcs from one branch and bound over
+    all elements (``fastarcs.union_clearance``), the per-element sets and flags from
+    ``fastarcs.clearance`` only when read (or when the result is infeasible, whose
+    ``reason`` needs them)."""
     lo, hi = _limits(robot, margin)
-    status, iv, info = fa.feasible(
-        robot.geometry, flange, config, lo, hi, segs, _zero_radius(segs, radius),
-        safety.r_min + required, safety.r_max + required, _l_phi(robot, safety), _levels(tol),
-        segs if predicted is None else predicted,
+    ahead = segs if predicted is None else predicted
+    args = (
+        robot.geometry, flange, segs, _zero_radius(segs, radius), safety.r_min + required,
+        safety.r_max + required, _l_phi(robot, safety), _levels(tol), ahead,
     )  # fmt: skip
+    status, iv, counts = fa.feasible_union(*args[:2], config, lo, hi, *args[2:])
     if status == _k.IKStatus.UNREACHABLE:
         raise _unreachable(flange)
-    n_elem = segs.shape[0]
-    nj, nc, na = info[:3].tolist()
-    off, flags = info[3 : n_elem + 4], info[n_elem + 4 :]
-    e0 = nj + nc + na
-    elements = _Deferred(lambda: tuple(_split(iv[e0:], off.tolist())))
+    if status == fa.BAD_OBSTACLE:  # the obstacles were checked: the prediction is not finite
+        raise InputError("predicted: expected finite coordinates, got NaN or Inf")
+    nj, nc, _ = counts.tolist()
+    arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
+    per = _PerElement(fa, args)
+    if arcs.is_empty and not joints.is_empty:  # the reason needs the blocked elements
+        elements, blocked, binding = per.elements(), per.blocked(), per.binding()
+    else:
+        elements, blocked, binding = (
+            _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
+        )  # fmt: skip
     return _result(
-        robot.geometry, flange, safety, segs, _arcset(iv[nj + nc : e0]), _arcset(iv[nj : nj + nc]),
-        _arcset(iv[:nj]), elements, flags == 1, flags != 2, radius, predicted,
+        robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
+        blocked, binding, radius, predicted,
     )  # fmt: skip
+
+
+class _PerElement:
+    """Per-element sets and flags of a compiled result, computed once on first request
+    (``fastarcs.clearance`` with the arguments of the result's branch and bound;
+    copies of its arrays, which the caller may reuse)."""
+
+    __slots__ = ("args", "done", "fa")
+
+    def __init__(self, fa, args) -> None:
+        self.fa = fa
+        self.args = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in args)
+        self.done = None
+
+    def _get(self):
+        if self.done is None:
+            _, elem, off, _, _ = self.fa.clearance(*self.args)
+            off = off.tolist()
+            sets = tuple(_split(elem, off))
+            self.done = (
+                sets,
+                np.array([a.is_empty for a in sets], dtype=bool),
+                np.array([not a.is_full for a in sets], dtype=bool),
+            )
+        return self.done
+
+    def elements(self) -> tuple[ArcSet, ...]:
+        return self._get()[0]
+
+    def blocked(self) -> np.ndarray:
+        return self._get()[1]
+
+    def binding(self) -> np.ndarray:
+        return self._get()[2]
 
 
 def _result(
@@ -382,7 +438,8 @@ def _result(
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
-    ``elements`` may be deferred when ``blocked`` and ``binding`` are given.
+    ``elements`` may be deferred when ``blocked`` and ``binding`` are given, and those
+    too when ``arcs`` is not empty or ``joints`` is (``reason`` does not need them).
     """
     if blocked is None:
         blocked = np.array([a.is_empty for a in elements], dtype=bool)
