@@ -187,7 +187,7 @@ class FeasibleResult:
     blocked : ndarray of bool, shape (K,)
         Element k alone leaves no feasible angle (at the wrist, the tool or the
         shoulder, where alpha cannot help). On the compiled path built with
-        ``element_arcs`` (when first read, or at once for an infeasible result).
+        ``element_arcs`` when first read (also through ``reason`` or ``offending``).
     binding : ndarray of bool, shape (K,)
         Element k removes some angles (its arcs are not the full circle); as
         ``blocked``.
@@ -216,7 +216,7 @@ class FeasibleResult:
     best_margin: np.ndarray = _LazyField()  # type: ignore[assignment]
     best_alpha: np.ndarray = _LazyField()  # type: ignore[assignment]
     offending: int = _LazyField()  # type: ignore[assignment]
-    reason: str
+    reason: str = _LazyField()  # type: ignore[assignment]
 
     @property
     def feasible(self) -> bool:
@@ -370,8 +370,8 @@ def _fast_feasible(
 ):
     """:func:`feasible_set` on the compiled path: the arcs from one branch and bound over
     all elements (``fastarcs.union_clearance``), the per-element sets and flags from
-    ``fastarcs.clearance`` only when read (or when the result is infeasible, whose
-    ``reason`` needs them)."""
+    ``fastarcs.clearance`` only when read (also through ``reason`` or ``offending`` of
+    an infeasible result)."""
     lo, hi = _limits(robot, margin)
     ahead = segs if predicted is None else predicted
     args = (
@@ -386,12 +386,9 @@ def _fast_feasible(
     nj, nc, _ = counts.tolist()
     arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
     per = _PerElement(fa, args)
-    if arcs.is_empty and not joints.is_empty:  # the reason needs the blocked elements
-        elements, blocked, binding = per.elements(), per.blocked(), per.binding()
-    else:
-        elements, blocked, binding = (
-            _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
-        )  # fmt: skip
+    elements, blocked, binding = (
+        _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
+    )  # fmt: skip
     return _result(
         robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
         blocked, binding, radius, predicted,
@@ -438,8 +435,8 @@ def _result(
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
-    ``elements`` may be deferred when ``blocked`` and ``binding`` are given, and those
-    too when ``arcs`` is not empty or ``joints`` is (``reason`` does not need them).
+    ``elements``, ``blocked`` and ``binding`` may be deferred (:class:`_Deferred`)
+    when ``blocked`` and ``binding`` are given.
     """
     if blocked is None:
         blocked = np.array([a.is_empty for a in elements], dtype=bool)
@@ -448,12 +445,8 @@ def _result(
         reason = "feasible"
     elif joints.is_empty:
         reason = "joint_limits"
-    elif blocked.any():
-        reason = "obstacle"
-    elif clear.is_empty:
-        reason = "obstacles"
-    else:
-        reason = "combined"
+    else:  # the blocked elements decide (computed when first read on the compiled path)
+        reason = _Deferred(lambda: _reason(result))
 
     diag = _Diagnostics(  # arrays may be reused
         geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy(),
@@ -462,10 +455,19 @@ def _result(
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
         _Deferred(diag.margin), _Deferred(diag.alpha),
-        _Deferred(lambda: _offending(result)) if reason in ("obstacle", "obstacles") else -1,
+        -1 if isinstance(reason, str) else _Deferred(lambda: _offending(result)),
         reason,
     )  # fmt: skip
     return result
+
+
+def _reason(res: FeasibleResult) -> str:
+    """:attr:`FeasibleResult.reason` of an empty result within the joint limits."""
+    if res.blocked.any():
+        return "obstacle"
+    if res.clearance.is_empty:
+        return "obstacles"
+    return "combined"
 
 
 class _Diagnostics:
@@ -491,6 +493,8 @@ class _Diagnostics:
 
 def _offending(res: FeasibleResult) -> int:
     """The offending element of an infeasible result (FeasibleResult.offending)."""
+    if res.reason == "combined":
+        return -1
     if res.reason == "obstacle":
         blocked = res.blocked
         return int(np.flatnonzero(blocked)[np.argmin(res.best_margin[blocked])])
