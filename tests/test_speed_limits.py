@@ -126,3 +126,78 @@ def test_guard_unwraps_a_joint_that_passed_pi():
     assert out[6] == pytest.approx(guard.last_q[6] - 0.01, abs=1e-12)
     assert np.array_equal(np.delete(out, 6), np.delete(q, 6))
     assert not guard.within(q + 1.0)  # every joint one radian away: too fast
+
+
+class _Counting:
+    """A proxy of the fastdp module that counts the speed guard's compiled searches and
+    the states they return."""
+
+    def __init__(self, module):
+        self.module, self.calls = module, []
+
+    def speed_bisect(self, *args):
+        ok, lo = self.module.speed_bisect(*args)
+        self.calls.append(("bisect", int(ok)))
+        return ok, lo
+
+    def speed_golden(self, *args):
+        state, alpha = self.module.speed_golden(*args)
+        self.calls.append(("golden", int(state)))
+        return state, alpha
+
+
+def _singular_path():
+    """The line over the base axis of the shoulder-singularity test, with a wobble."""
+    n = 80
+    xs = np.concatenate([np.linspace(0.25, -0.25, n), np.full(40, -0.25)])
+    poses = np.repeat(POSE[None], len(xs), axis=0)
+    poses[:, 0, 3] = xs
+    poses[:, 1, 3] = 0.004 * np.sin(np.arange(len(xs)))
+    poses[:, 2, 3] = 0.9
+    return poses
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_compiled_speed_searches_equal_the_python_loops(method):
+    from elbowroom._kernels import load
+
+    dp = load("fastdp")
+    if dp is None or load("fastik") is None:
+        pytest.skip("numba not importable: the Python loops are the only path")
+    results = {}
+    for compiled in (True, False):
+        av = Avoider(ROBOT, DT, 5.0, SafetyVolume(0.1, 0.2), method, hardware_stage=False)
+        counting = _Counting(dp)
+        av._guard._fastdp = counting if compiled else None
+        results[compiled] = [av.step(p, None) for p in _singular_path()]
+        if compiled:
+            kinds = {kind for kind, _ in counting.calls}
+            assert kinds == {"bisect", "golden"}, counting.calls  # both searches ran
+    for a, b in zip(results[True], results[False], strict=True):
+        assert np.array_equal(a.q, b.q) and a.alpha_f == b.alpha_f and a.flags == b.flags
+
+
+def test_compiled_speed_searches_hand_back_what_they_do_not_decide():
+    from elbowroom._kernels import load
+
+    dp = load("fastdp")
+    if dp is None:
+        pytest.skip("numba not importable")
+    robot, guard = _guard()
+    flange = robot._flange(robot.fk(guard.last_q))
+    q0 = robot.ik(robot.fk(guard.last_q), 0.3, 2).q
+    lim = guard._step_arr
+    turned = q0.copy()
+    turned[6] += 4.0  # a joint more than pi away: to be unwrapped by the Python loop
+    ok, _ = dp.speed_bisect(robot.geometry, flange, 2, 0.3, 0.31, turned, lim, 30)
+    assert not ok
+    state, _ = dp.speed_golden(robot.geometry, flange, 2, 0.29, 0.31, turned, lim, 40)
+    assert state == -1
+    # within the limits at the anchor: the whole step where alpha does not move joints
+    ok, lo = dp.speed_bisect(robot.geometry, flange, 2, 0.3, 0.3, q0, lim, 30)
+    assert ok and lo == 1.0 - 2.0**-30
+    # an unreachable pose scores inf everywhere: no admissible angle
+    far = flange.copy()
+    far[:3, 3] = [3.0, 0.0, 0.3]
+    state, _ = dp.speed_golden(robot.geometry, far, 2, 0.0, 0.1, q0, lim, 40)
+    assert state == 0

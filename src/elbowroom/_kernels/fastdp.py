@@ -1,6 +1,10 @@
-r"""Compiled kernel (numba) of hindsight's Viterbi recursion.
+r"""Compiled kernels (numba) of hindsight's Viterbi recursion, the exact method's
+preview check and the speed guard's searches.
 
-The recursion is :func:`elbowroom.experiments.oracles.best_path`.
+The recursion is :func:`elbowroom.experiments.oracles.best_path`; the searches are
+those of :class:`elbowroom.control.speed_guard.SpeedGuard` (:func:`speed_bisect`,
+:func:`speed_golden`: the same IK core, the same divisions and comparisons in the
+same order, so the same bits; ``tests/test_speed_limits.py``).
 
 Imported lazily by :mod:`elbowroom.experiments.oracles` (``backend="numba"`` or ``"auto"``);
 importing this module imports numba, which
@@ -16,9 +20,13 @@ offset), so the two return the same path, not only the same cost.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..kinematics._ik_core import UNREACHABLE
 from ._jit import make_jit
+from .fastik import ik_into
 
 _jit = make_jit(globals())
 
@@ -115,3 +123,82 @@ def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - 
                     break
         out[i] = ok
     return out
+
+
+@_jit
+def _plain_excess(q, last, limit):
+    """``SpeedGuard.limit``'s ``excess`` of ``q`` (7,): the largest ``|q - last| / limit``;
+    -1.0 where a joint differs by more than pi or is not finite (the caller's general
+    way then decides)."""
+    worst = 0.0
+    for j in range(7):
+        d = abs(q[j] - last[j])
+        if not d <= math.pi:
+            return -1.0
+        e = d / limit[j]
+        worst = e if e > worst else worst
+    return worst
+
+
+@_jit
+def speed_bisect(geom, flange, config, anchor, alpha_f, last, limit, iters):
+    """The bisection of ``SpeedGuard.limit``: the largest fraction ``lo`` of the step
+    from ``anchor`` to ``alpha_f`` (rad) found in ``iters`` halvings at which the IK at
+    ``flange`` (4, 4) is within the speed limits (``limit`` (7,) per-step limits, rad,
+    from ``last`` (7,)). Returns ``(ok, lo)``; ``ok`` False where some trial angle's
+    joints differ from ``last`` by more than pi or are not finite (the caller repeats
+    the search its general way)."""
+    q = np.empty(7)
+    lo, hi = 0.0, 1.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        ik_into(geom, flange, anchor + mid * (alpha_f - anchor), config, q)
+        e = _plain_excess(q, last, limit)
+        if e < 0.0:
+            return False, lo
+        if e <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return True, lo
+
+
+@_jit
+def _score(geom, flange, config, a, last, limit, q):
+    """``SpeedGuard._anchor``'s ``score``: inf where unreachable, else the excess (-1.0:
+    not plain, :func:`_plain_excess`)."""
+    if ik_into(geom, flange, a, config, q) == UNREACHABLE:
+        return math.inf
+    return _plain_excess(q, last, limit)
+
+
+@_jit
+def speed_golden(geom, flange, config, lo, hi, last, limit, iters):
+    """The golden-section refinement of ``SpeedGuard._anchor`` on ``[lo, hi]`` (rad).
+
+    Returns ``(state, alpha)``: state 1 with the first admissible angle found, 0 if
+    none in ``iters`` steps, -1 where a score was not plain (the caller repeats the
+    search its general way)."""
+    q = np.empty(7)
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+    fc = _score(geom, flange, config, c, last, limit, q)
+    fd = _score(geom, flange, config, d, last, limit, q)
+    for _ in range(iters):
+        if fc < 0.0 or fd < 0.0:
+            return -1, 0.0
+        if fc <= 1.0:
+            return 1, c
+        if fd <= 1.0:
+            return 1, d
+        if fc < fd:
+            hi, d, fd = d, c, fc
+            c = hi - g * (hi - lo)
+            fc = _score(geom, flange, config, c, last, limit, q)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + g * (hi - lo)
+            fd = _score(geom, flange, config, d, last, limit, q)
+    if fc < 0.0 or fd < 0.0:
+        return -1, 0.0
+    return 0, 0.0

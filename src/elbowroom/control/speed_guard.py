@@ -12,8 +12,12 @@ track the pose. Joint angles are unwrapped relative to the last command
 (:meth:`SpeedGuard.continuous`).
 
 The searches call the compiled IK core when numba is installed (the scan of
-SPEED_SEARCH_POINTS angles each side as one batch call), else the plain-float one: the
-same function, the same bits (``tests/test_kernels.py``, ``tests/test_fast_paths.py``).
+SPEED_SEARCH_POINTS angles each side as one batch call, the bisection and the
+golden-section refinement as one compiled loop each,
+:mod:`elbowroom._kernels.fastdp`), else the plain-float one: the same function, the
+same bits (``tests/test_kernels.py``, ``tests/test_fast_paths.py``,
+``tests/test_speed_limits.py``). A compiled loop that meets a joint to unwrap or a
+non-finite one hands the search back to the Python loop, which decides such cases.
 """
 
 from __future__ import annotations
@@ -26,6 +30,11 @@ from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
 
 __all__ = ["CATCH_UP_FRACTION", "SPEED_SEARCH", "SPEED_SEARCH_POINTS", "SpeedGuard"]
+
+#: Halvings of the step's bisection (2^-30 of the step: far below any joint resolution)
+#: and golden-section steps of the anchor's refinement ((0.618)^40 of 2h: ~1e-10 rad).
+BISECTIONS = 30
+GOLDEN_STEPS = 40
 
 #: Speed guard: when holding the arm angle is already too fast for the new pose, arm
 #: angles within +-SPEED_SEARCH rad (SPEED_SEARCH_POINTS each side) are tried.
@@ -57,6 +66,11 @@ class SpeedGuard:
         from .._kernels import load
 
         self._fastik = load("fastik")
+        # The compiled searches (fastdp), used with the compiled IK only; compiled (or
+        # loaded from numba's cache) here, not in the first step that needs them.
+        self._fastdp = load("fastdp") if self._fastik is not None else None
+        if self._fastdp is not None:
+            self._warm_searches()
 
     @property
     def last_q(self) -> np.ndarray | None:
@@ -145,18 +159,46 @@ class SpeedGuard:
                     filt.replace_output(alpha_prev)
                     return alpha_prev, self.continuous(np.asarray(q_lo)), st_lo, True
                 return alpha_f, q, status, True
-        lo, hi = 0.0, 1.0  # fraction of the step from the anchor to alpha_f
-        for _ in range(30):  # 2^-30 of the step: far below any joint resolution
+        lo = self._bisect(ik, anchor, alpha_f, excess)  # fraction of the step to alpha_f
+        alpha_lim = anchor + lo * (alpha_f - anchor)
+        filt.replace_output(alpha_lim)
+        q_lim, st_lim = ik(alpha_lim)
+        return alpha_lim, self.continuous(np.asarray(q_lim)), st_lim, True
+
+    def _bisect(self, ik, anchor, alpha_f, excess) -> float:
+        """The largest fraction of the step from ``anchor`` to ``alpha_f`` within the
+        speed limits (BISECTIONS halvings); compiled where it can be (module docstring)."""
+        dp = self._fastdp
+        if dp is not None and hasattr(ik, "flange"):
+            ok, lo = dp.speed_bisect(
+                self.robot.geometry, ik.flange, self.config, float(anchor), float(alpha_f),
+                self._last_arr(), self._step_arr, BISECTIONS,
+            )  # fmt: skip
+            if ok:
+                return lo
+        lo, hi = 0.0, 1.0
+        for _ in range(BISECTIONS):
             mid = 0.5 * (lo + hi)
             qm, _ = ik(anchor + mid * (alpha_f - anchor))
             if excess(qm) <= 1.0:
                 lo = mid
             else:
                 hi = mid
-        alpha_lim = anchor + lo * (alpha_f - anchor)
-        filt.replace_output(alpha_lim)
-        q_lim, st_lim = ik(alpha_lim)
-        return alpha_lim, self.continuous(np.asarray(q_lim)), st_lim, True
+        return lo
+
+    def _warm_searches(self) -> None:
+        """One call of each compiled search (at the upright pose: the results are unused)."""
+        geom, dp = self.robot.geometry, self._fastdp
+        flange = np.eye(4)
+        flange[2, 3] = sum(geom)  # the arm stretched upright
+        q = np.zeros(7)
+        dp.speed_bisect(geom, flange, self.config, 0.0, 0.1, q, self._step_arr, 1)
+        dp.speed_golden(geom, flange, self.config, 0.0, 0.1, q, self._step_arr, 1)
+
+    def _last_arr(self) -> np.ndarray:
+        """The last command as a new float64 array (for the compiled searches: always
+        the writable C-contiguous type they were compiled for)."""
+        return np.array(self._last, dtype=np.float64)
 
     def _ik_function(self, rows):
         """``ik(alpha) -> (q (7,), status)`` at the flange pose ``rows`` (nested lists):
@@ -196,10 +238,10 @@ class SpeedGuard:
         d = np.abs(q - self.last_q)
         plain = np.all(d <= math.pi, axis=1)
         worst = np.max(d / self._step_arr, axis=1).tolist()
+        unreachable = (status == _k.IKStatus.UNREACHABLE).tolist()
         return [
-            math.inf if status[i] == _k.IKStatus.UNREACHABLE
-            else (worst[i] if plain[i] else excess(q[i]))
-            for i in range(n)
+            math.inf if out else (w if ok else excess(qi))
+            for out, w, ok, qi in zip(unreachable, worst, plain.tolist(), q, strict=True)
         ]  # fmt: skip
 
     def _anchor(self, rows, alpha_prev, alpha_f, excess, ik=None):
@@ -225,10 +267,18 @@ class SpeedGuard:
             return min(ok, key=lambda a: abs(a - alpha_f))
         i = min(range(len(cands)), key=scores.__getitem__)
         lo, hi = cands[i] - h, cands[i] + h
+        dp = self._fastdp
+        if dp is not None and hasattr(ik, "flange"):
+            state, found = dp.speed_golden(
+                self.robot.geometry, ik.flange, self.config, lo, hi, self._last_arr(),
+                self._step_arr, GOLDEN_STEPS,
+            )  # fmt: skip
+            if state >= 0:
+                return found if state == 1 else None
         g = 0.5 * (math.sqrt(5.0) - 1.0)
         c, d = hi - g * (hi - lo), lo + g * (hi - lo)
         fc, fd = score(c), score(d)
-        for _ in range(40):  # (0.618)^40 of 2h: ~1e-10 rad
+        for _ in range(GOLDEN_STEPS):
             if fc <= 1.0:
                 return c
             if fd <= 1.0:

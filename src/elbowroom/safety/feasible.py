@@ -386,6 +386,9 @@ def _fast_feasible(
     nj, nc, _ = counts.tolist()
     arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
     per = _PerElement(fa, args)
+    if not _WARM:  # the first call of the process: compile (or load) the lazy kernel too,
+        _WARM.append(True)  # outside the control loop (control/warmup.py runs this first)
+        per.elements()
     elements, blocked, binding = (
         _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
     )  # fmt: skip
@@ -393,6 +396,10 @@ def _fast_feasible(
         robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
         blocked, binding, radius, predicted,
     )  # fmt: skip
+
+
+#: Set by the first compiled :func:`feasible_set` of the process (:func:`_fast_feasible`).
+_WARM: list = []
 
 
 class _PerElement:
