@@ -40,6 +40,9 @@ N_CASES = 520
 RATE_REL = 1e-12
 #: Joint-limit arc ends (closed form on both sides: rounding of acos/atan2 only).
 JOINT_ENDS = 1e-12
+#: Best margins of the compiled path against the numpy one, m (the two segment-margin
+#: implementations agree to rounding: tests/test_fastgeom.py's EXACT).
+MARGIN_ROUNDING = 1e-12
 DEG = math.pi / 180.0
 
 
@@ -64,7 +67,8 @@ def _compare_results(fast: F.FeasibleResult, ref: F.FeasibleResult, tol: float) 
     np.testing.assert_array_equal(fast.binding, ref.binding)
     assert fast.reason == ref.reason
     assert fast.offending == ref.offending
-    np.testing.assert_array_equal(fast.best_margin, ref.best_margin)
+    # the compiled margins (fastgeom_numba) equal the safety volume's to rounding
+    np.testing.assert_allclose(fast.best_margin, ref.best_margin, rtol=0.0, atol=MARGIN_ROUNDING)
 
 
 def _random_case(rng: np.random.Generator):

@@ -799,3 +799,38 @@ def test_predicted_positions_bad_input(backend):
     # points: a (K, 3) prediction of (K, 3) obstacles
     pts = F.feasible_set(ROBOT, pose, obst[:, 0], SAFETY, predicted=obst[:, 0] + 0.1)
     assert len(pts.element_arcs) == 2
+
+
+def test_compiled_best_margin_angle_is_the_python_loop(monkeypatch):
+    # ExactMethod._best_margin_angle with the compiled loop and with its Python loop
+    # (feasible.best_margin_angle without kernels): the same angle, bit for bit.
+    from elbowroom import Avoider
+    from elbowroom.control.exact import ExactMethod
+
+    if F._kernels("auto") is None:
+        pytest.skip("numba not importable: the Python loop is the only path")
+    av = Avoider(ROBOT, 0.01, 5.0, SAFETY, "exact", hardware_stage=False)
+    method = av._arm
+    assert isinstance(method, ExactMethod)
+    rng = np.random.default_rng(35)
+    picked = set()
+    for case in range(40):
+        q = random_q(rng)
+        flange = ROBOT._flange(ROBOT.fk(q))
+        segs = _random_obstacles(rng, ROBOT.key_points(q)[1], int(rng.integers(1, 6)), False)
+        starts = np.sort(rng.uniform(-math.pi, math.pi, 2))
+        arcs = ArcSet(
+            [(starts[0], starts[0] + rng.uniform(0.05, 1.0)), (starts[1], starts[1] + 0.3)]
+        )
+        alpha_prev = float(rng.uniform(-math.pi, math.pi))
+        got = method._best_margin_angle(flange, segs, arcs, alpha_prev)
+        with monkeypatch.context() as m:
+            m.setattr(F, "_kernels", lambda backend: None)
+            want = method._best_margin_angle(flange, segs, arcs, alpha_prev)
+        assert got == want, case
+        picked.add(got == alpha_prev)
+    ident = np.eye(4)
+    ident[:3, 3] = [3.0, 0.0, 0.3]  # out of reach at every angle: alpha_prev is kept
+    assert method._best_margin_angle(ident, segs, arcs, 0.25) == 0.25
+    assert F.best_margin_angle(ROBOT.geometry, ident, 2, np.zeros(3), 0.0, segs, 0.1, 0.2) is None
+    assert picked == {False}

@@ -59,13 +59,17 @@ pose check are the core's (:mod:`elbowroom._kernels.fastik`).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from ..kinematics._ik_core import ELBOW_SINGULAR, REACH_TOL, SINGULAR_TOL, UNREACHABLE
 from ..safety.clearance import _DEN_TINY as DEN_TINY
 from ..safety.clearance import _N_COARSE, _SPLIT, CERT_SLACK
-from ._jit import make_jit
+from . import fastgeom_numba
+from ._jit import DEPENDENCIES, make_jit
+from .fastgeom_numba import margins as link_margins_at
+from .fastgeom_numba import segment_margin
 from .fastik import fk_core, ik_into
 
 #: The reference's 32-way grids as bit counts (clearance._N_COARSE, clearance._SPLIT).
@@ -83,8 +87,9 @@ TWO_PI = 2.0 * math.pi
 JCAP = 64
 
 # The constants above are the reference modules' own (one definition each); numba
-# freezes them into the machine code, and make_jit keys the cache on their values.
-_jit = make_jit(globals())
+# freezes them into the machine code, and make_jit keys the cache on their values and
+# on the sources compiled in (the IK core, fastik, and fastgeom_numba's margins).
+_jit = make_jit(globals(), (*DEPENDENCIES, Path(fastgeom_numba.__file__)))
 
 
 # --------------------------------------------------------------------------- interval sets
@@ -1195,3 +1200,82 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
         elif n == 1 and elem[off[k], 0] <= -PI and elem[off[k], 1] >= PI:
             info[4 + n_elem + k] = 2
     return status, iv, info
+
+
+# --------------------------------------------------------------------------- margins
+
+
+@_jit
+def _py_wrap(a):
+    """``arcs._wrap`` (to (-pi, pi]) with Python's float ``%`` (``fmod``, then the
+    divisor's sign), bit for bit."""
+    if -PI < a <= PI:
+        return a
+    x = a + PI
+    w = np.fmod(x, TWO_PI)
+    if w != 0.0:
+        if w < 0.0:
+            w += TWO_PI
+    else:
+        w = 0.0
+    w -= PI
+    return PI if w <= -PI else w
+
+
+@_jit
+def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
+    """The loop of ``ExactMethod._best_margin_angle``: the arm angle of ``alphas`` with
+    the largest smallest margin of ``segs`` (ties: nearest ``alpha_prev``), with the
+    same IK core and margin kernel (fastgeom_numba) and Python's tuple comparison of
+    ``(-margin, distance)``, so the same choice. Returns ``(found, alpha)``."""
+    zero = np.zeros(segs.shape[0])
+    q = np.empty(7)
+    found = False
+    best, b0, b1 = 0.0, 0.0, 0.0
+    for i in range(alphas.shape[0]):
+        a = alphas[i]
+        if ik_into(geom, f, a, config, q) == UNREACHABLE:
+            continue
+        margin, _ = link_margins_at(geom, q, segs, zero, r_min, r_max)
+        k0, k1 = -margin, abs(_py_wrap(a - alpha_prev))
+        if not found:
+            take = True
+        elif k0 == b0:
+            take = k1 < b1
+        else:
+            take = k0 < b0
+        if take:
+            found, best, b0, b1 = True, a, k0, k1
+    return found, best
+
+
+@_jit
+def best_margins(geom, f, segs, seg_radius, partner, r_min, r_max, n_report):
+    """``feasible._best_margins``: per element the largest margin over ``n_report``
+    arm angles ``-pi + i 2 pi / n_report`` (with a predicted position: of the smaller
+    of its two margins) and the first angle where it is reached. The margins are
+    fastgeom_numba's ``segment_margin`` (equal to the safety volume's to rounding,
+    ``tests/test_fastgeom.py``). Returns ``(ok, best (K,), where (K,))``."""
+    n_elem = segs.shape[0]
+    best = np.full(n_elem, -np.inf)
+    where = np.zeros(n_elem)
+    ok, ps, pw, _, centre, radius, v0, w0 = _circle(geom, f)
+    if not ok:
+        return False, best, where
+    step = TWO_PI / n_report
+    pe = np.empty(3)
+    for i in range(n_report):
+        a = i * step - PI
+        ca, sa = math.cos(a), math.sin(a)
+        for j in range(3):
+            pe[j] = centre[j] + radius * (ca * v0[j] + sa * w0[j])
+        for k in range(n_elem):
+            m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0]
+            if not _same(segs, partner, k):
+                m2 = segment_margin(ps, pe, pw, partner[k, 0], partner[k, 1], r_min, r_max)[0]
+                m = m2 if m2 < m else m
+            m -= seg_radius[k]
+            if m > best[k]:
+                best[k] = m
+                where[k] = a
+    return True, best, where

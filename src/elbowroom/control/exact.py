@@ -40,6 +40,7 @@ from ..kinematics.robot import MAX_JOINT_SPEED, MIN_JOINT_SPEED, Robot
 from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
     alpha_rate_bound,
+    best_margin_angle,
     exact_target,
     feasible_set,
     joint_limit_arcs_by_joint,
@@ -366,18 +367,26 @@ class ExactMethod(ArmAngleMethod):
         fast = _fastgeom.get_backend("auto")
         geom, sv = self.robot.geometry, self.safety
         total = arcs.measure
-        best, best_key = None, None
+        grid = []
         for lo, hi in arcs.arcs:
             n = max(2, math.ceil(BEST_MARGIN_GRID * (hi - lo) / total) + 1)
             edge = min(self.arc_tol, 0.25 * (hi - lo))
-            for a in np.linspace(lo + edge, hi - edge, n).tolist():
-                q, status = fast.ik(geom, flange, a, self.config)
-                if status == _k.IKStatus.UNREACHABLE:
-                    continue
-                margin, _ = fast.margins(geom, q, segs, sv.r_min, sv.r_max)
-                key = (-margin, abs(wrap_angle(a - alpha_prev)))
-                if best_key is None or key < best_key:
-                    best, best_key = a, key
+            grid.append(np.linspace(lo + edge, hi - edge, n))
+        alphas = np.concatenate(grid)
+        if fast.name == "numba":  # the same loop compiled (safety.feasible), same choice
+            best = best_margin_angle(geom, flange, self.config, alphas, alpha_prev, segs,
+                                     sv.r_min, sv.r_max)  # fmt: skip
+            if best is not NotImplemented:
+                return alpha_prev if best is None else best
+        best, best_key = None, None
+        for a in alphas.tolist():
+            q, status = fast.ik(geom, flange, a, self.config)
+            if status == _k.IKStatus.UNREACHABLE:
+                continue
+            margin, _ = fast.margins(geom, q, segs, sv.r_min, sv.r_max)
+            key = (-margin, abs(wrap_angle(a - alpha_prev)))
+            if best_key is None or key < best_key:
+                best, best_key = a, key
         return alpha_prev if best is None else best
 
     def _escape_way(self, pose, arcs, alpha_prev, offset, start):

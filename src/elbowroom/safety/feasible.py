@@ -386,15 +386,18 @@ def _fast_feasible(
     nj, nc, _ = counts.tolist()
     arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
     per = _PerElement(fa, args)
-    if not _WARM:  # the first call of the process: compile (or load) the lazy kernel too,
+    if not _WARM:  # the first call of the process: compile (or load) the lazy kernels too,
         _WARM.append(True)  # outside the control loop (control/warmup.py runs this first)
         per.elements()
+        one = np.zeros((1, 2, 3))  # (also where this call has no element)
+        fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
+        fa.best_margin_angle(robot.geometry, flange, config, np.zeros(1), 0.0, one, 0.1, 0.2)
     elements, blocked, binding = (
         _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
     )  # fmt: skip
     return _result(
         robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
-        blocked, binding, radius, predicted,
+        blocked, binding, radius, predicted, fa,
     )  # fmt: skip
 
 
@@ -438,7 +441,7 @@ class _PerElement:
 
 def _result(
     geometry, flange, safety, segs, arcs, clear, joints, elements, blocked=None, binding=None,
-    radius=None, predicted=None,
+    radius=None, predicted=None, fa=None,
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
@@ -457,7 +460,7 @@ def _result(
 
     diag = _Diagnostics(  # arrays may be reused
         geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy(),
-        None if predicted is None else predicted.copy(),
+        None if predicted is None else predicted.copy(), fa,
     )  # fmt: skip
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
@@ -466,6 +469,30 @@ def _result(
         reason,
     )  # fmt: skip
     return result
+
+
+def best_margin_angle(geometry, flange, config, alphas, alpha_prev, segs, r_min, r_max):
+    """The compiled loop of the exact method's best-margin fallback, or NotImplemented.
+
+    The angle of ``alphas`` (float64 (n,), rad) with the largest smallest margin of
+    ``segs`` ((K, 2, 3) float64, m) against the safety volume ``(r_min, r_max)`` at the
+    IK of ``flange`` (4, 4) in ``config``; ties: nearest ``alpha_prev``; None if every
+    angle is unreachable (``fastarcs.best_margin_angle``: the same IK and margin
+    kernels and comparisons as the Python loop of
+    ``ExactMethod._best_margin_angle``, so the same angle). NotImplemented without
+    numba (the caller's loop then runs).
+    """
+    fa = _kernels("auto")
+    if fa is None:
+        return NotImplemented
+    # (C-contiguous, writeable float64: the one signature compiled at the warm-up)
+    req = ("C", "W")
+    found, alpha = fa.best_margin_angle(
+        geometry, np.require(flange, np.float64, req), int(config),
+        np.require(alphas, np.float64, req), float(alpha_prev),
+        np.require(segs, np.float64, req), float(r_min), float(r_max),
+    )  # fmt: skip
+    return alpha if found else None
 
 
 def _reason(res: FeasibleResult) -> str:
@@ -508,11 +535,20 @@ def _offending(res: FeasibleResult) -> int:
     return int(np.argmin(np.where(res.binding, res.best_margin, np.inf)))
 
 
-def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None):
+def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None, fa=None):
     """Largest safety margin of each element over a grid of arm angles (K,), and where
-    (with ``predicted``: of the smaller of its two positions' margins)."""
+    (with ``predicted``: of the smaller of its two positions' margins); with ``fa``
+    (the compiled path) ``fastarcs.best_margins``, equal to rounding."""
     if segs.shape[0] == 0:
         return np.empty(0), np.empty(0)
+    if fa is not None:
+        ok, best, where = fa.best_margins(
+            geometry, flange, segs, _zero_radius(segs, radius),
+            segs if predicted is None else predicted, safety.r_min, safety.r_max, _N_REPORT,
+        )  # fmt: skip
+        if not ok:
+            raise _unreachable(flange)
+        return best, where
     circle = _flange_circle(geometry, flange)
     alpha = np.linspace(-math.pi, math.pi, _N_REPORT, endpoint=False)
     elbow = circle.elbow(alpha)
