@@ -68,8 +68,7 @@ from ..safety.clearance import _DEN_TINY as DEN_TINY
 from ..safety.clearance import _N_COARSE, _SPLIT, CERT_SLACK
 from . import fastgeom_numba
 from ._jit import DEPENDENCIES, make_jit
-from .fastgeom_numba import margins as link_margins_at
-from .fastgeom_numba import segment_margin
+from .fastgeom_numba import key_points, segment_margin
 from .fastik import fk_core, ik_into
 
 #: The reference's 32-way grids as bit counts (clearance._N_COARSE, clearance._SPLIT).
@@ -1226,9 +1225,15 @@ def _py_wrap(a):
 def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
     """The loop of ``ExactMethod._best_margin_angle``: the arm angle of ``alphas`` with
     the largest smallest margin of ``segs`` (ties: nearest ``alpha_prev``), with the
-    same IK core and margin kernel (fastgeom_numba) and Python's tuple comparison of
-    ``(-margin, distance)``, so the same choice. Returns ``(found, alpha)``."""
-    zero = np.zeros(segs.shape[0])
+    same IK core, key points and segment margin (fastgeom_numba's ``margins``) and
+    Python's tuple comparison of ``(-margin, distance)``, so the same choice. Returns
+    ``(found, alpha)``.
+
+    Two savings that keep the choice: only the margins are computed (``margins``
+    also computes the Euclidean clearances, unused there), and an angle is left as
+    soon as one element's margin is below the best angle's margin (its key is then
+    strictly greater, whatever the other elements give).
+    """
     q = np.empty(7)
     found = False
     best, b0, b1 = 0.0, 0.0, 0.0
@@ -1236,7 +1241,18 @@ def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
         a = alphas[i]
         if ik_into(geom, f, a, config, q) == UNREACHABLE:
             continue
-        margin, _ = link_margins_at(geom, q, segs, zero, r_min, r_max)
+        pts = key_points(geom, q)
+        ps, pe, pw = pts[0], pts[1], pts[2]
+        margin = np.inf
+        worse = False
+        for k in range(segs.shape[0]):
+            m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0] - 0.0
+            margin = min(margin, m)
+            if found and -margin > b0:
+                worse = True
+                break
+        if worse:
+            continue
         k0, k1 = -margin, abs(_py_wrap(a - alpha_prev))
         if not found:
             take = True
