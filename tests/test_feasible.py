@@ -834,3 +834,34 @@ def test_compiled_best_margin_angle_is_the_python_loop(monkeypatch):
     assert method._best_margin_angle(ident, segs, arcs, 0.25) == 0.25
     assert F.best_margin_angle(ROBOT.geometry, ident, 2, np.zeros(3), 0.0, segs, 0.1, 0.2) is None
     assert picked == {False}
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_clearance_within_joint_limits_cuts_joint_by_joint(backend):
+    # Against the rule written out: intersect with each joint's arcs in turn where that
+    # leaves something; poses beyond the limits (A4 out of range) drop that joint.
+    rng = np.random.default_rng(36)
+    dropped = kept = 0
+    for case in range(60):
+        q = rng.uniform(ROBOT.lower * 1.3, ROBOT.upper * 1.3)
+        pose = ROBOT.fk(q)
+        config = ROBOT.config(q)
+        start = rng.uniform(-math.pi, math.pi)
+        arcs = ArcSet([(start, start + rng.uniform(0.1, 5.0))])
+        want = arcs
+        by_joint = F.joint_limit_arcs_by_joint(ROBOT, pose, config, 0.05, backend=backend)
+        for j, joint in enumerate(by_joint):
+            cut = want.intersect(joint)
+            if cut.is_empty:
+                dropped += 1
+            else:
+                want, kept = cut, kept + (j == 3)
+        got = F.clearance_within_joint_limits(ROBOT, pose, config, 0.05, arcs, backend=backend)
+        assert got == want, case
+    assert dropped > 10 and kept > 10
+    with pytest.raises(InputError, match="arcs: expected an ArcSet, got list"):
+        F.clearance_within_joint_limits(ROBOT, pose, config, 0.05, [(0.0, 1.0)], backend=backend)
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.3]
+    with pytest.raises(UnreachableError):
+        F.clearance_within_joint_limits(ROBOT, far, 2, 0.0, arcs, backend=backend)

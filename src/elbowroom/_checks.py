@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import InputError
@@ -100,7 +102,7 @@ def as_pose(value: object, name: str = "pose") -> np.ndarray:
 def positive_scalar(value: object, name: str, *, allow_zero: bool = False) -> float:
     """A finite float > 0 (or >= 0 with ``allow_zero``); not a bool or a string."""
     x = _real_scalar(value, name)
-    if not np.isfinite(x):
+    if not math.isfinite(x):  # (a float: math's test, not numpy's ~1 us scalar call)
         raise InputError(f"{name}: must be finite, got {x}")
     if x < 0.0 or (x == 0.0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
@@ -111,6 +113,6 @@ def positive_scalar(value: object, name: str, *, allow_zero: bool = False) -> fl
 def finite_scalar(value: object, name: str) -> float:
     """A finite float; not a bool or a string."""
     x = _real_scalar(value, name)
-    if not np.isfinite(x):
+    if not math.isfinite(x):  # (a float: math's test, not numpy's ~1 us scalar call)
         raise InputError(f"{name}: must be finite, got {x}")
     return x

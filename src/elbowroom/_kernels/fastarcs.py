@@ -478,6 +478,33 @@ def _rate_bound_at(sh, wr, g2, g6, alpha, max_speed, constant):
 
 
 @_jit
+def joint_cut(geom, f, config, lo, hi, arcs, n):
+    """``arcs[:n]`` intersected with joint 1's limit arcs, then joint 2's, ..., each only
+    where that leaves something (``joint_limits.clearance_within_joint_limits``).
+
+    Returns ``(status, out, m)``: the IK status at alpha = 0 (``UNREACHABLE``:
+    nothing meaningful) and the result's ``m`` intervals ``out[:m]``.
+    """
+    per_joint = np.empty((7, JCAP, 2))
+    counts = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    status, _ = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
+    cur = np.empty((max(n, 1) + 2, 2))
+    m = _copy(arcs, n, cur)
+    if status == UNREACHABLE:
+        return status, cur, 0
+    tmp = np.empty((m + 2, 2))
+    for j in range(7):
+        if counts[j] == 0:
+            continue
+        tmp, k = intersect(cur, m, per_joint[j], counts[j], tmp)
+        if k > 0:
+            cur = _grow(cur, k)
+            m = _copy(tmp, k, cur)
+    return status, cur, m
+
+
+@_jit
 def rate_bound(geom, f, config, alpha, max_speed, out):
     """``alpha_rate_bound`` at the arm angles ``alpha`` (n,) into ``out`` (n,).
 

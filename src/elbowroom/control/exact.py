@@ -41,6 +41,7 @@ from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
     alpha_rate_bound,
     best_margin_angle,
+    clearance_within_joint_limits,
     exact_target,
     feasible_set,
     joint_limit_arcs_by_joint,
@@ -213,10 +214,7 @@ class ExactMethod(ArmAngleMethod):
             # The task leaves the joint limits: keep clear of people first. Joints that
             # are out of limits at every arm angle (e.g. A4, which alpha does not move)
             # are dropped; the others still bound the arm angle where they can.
-            arcs = fs.clearance
-            for joint_arcs in joint_limit_arcs_by_joint(robot, pose, cfg, self.joint_margin):
-                if not joint_arcs.is_empty and not arcs.intersect(joint_arcs).is_empty:
-                    arcs = arcs.intersect(joint_arcs)
+            arcs = clearance_within_joint_limits(robot, pose, cfg, self.joint_margin, fs.clearance)
             flags.append("joint_limits_ignored")
         usable = not arcs.is_empty  # something to steer to (collision-free)
         feasible = not fs.arcs.is_empty  # collision-free and within every joint limit

@@ -112,6 +112,7 @@ from .joint_limits import (  # noqa: F401
     _joint_sinusoids,
     _superlevel,
     alpha_rate_bound,
+    clearance_within_joint_limits,
     joint_limit_arcs,
     joint_limit_arcs_by_joint,
     joint_sinusoids,
@@ -124,7 +125,9 @@ __all__ = [
     "FeasibleResult",
     "JointSinusoids",
     "alpha_rate_bound",
+    "best_margin_angle",
     "clearance_arcs",
+    "clearance_within_joint_limits",
     "element_clearance_arcs",
     "exact_target",
     "feasible_set",
@@ -373,10 +376,13 @@ def _fast_feasible(
     ``fastarcs.clearance`` only when read (also through ``reason`` or ``offending`` of
     an infeasible result)."""
     lo, hi = _limits(robot, margin)
-    ahead = segs if predicted is None else predicted
+    # Copies (the caller may reuse its arrays), shared by the lazy diagnostics.
+    flange, segs = flange.copy(), segs.copy()
+    rad = np.zeros(segs.shape[0]) if radius is None else np.array(radius, dtype=np.float64)
+    ahead = segs if predicted is None else predicted.copy()
     args = (
-        robot.geometry, flange, segs, _zero_radius(segs, radius), safety.r_min + required,
-        safety.r_max + required, _l_phi(robot, safety), _levels(tol), ahead,
+        robot.geometry, flange, segs, rad, safety.r_min + required, safety.r_max + required,
+        _l_phi(robot, safety), _levels(tol), ahead,
     )  # fmt: skip
     status, iv, counts = fa.feasible_union(*args[:2], config, lo, hi, *args[2:])
     if status == _k.IKStatus.UNREACHABLE:
@@ -392,12 +398,14 @@ def _fast_feasible(
         one = np.zeros((1, 2, 3))  # (also where this call has no element)
         fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
         fa.best_margin_angle(robot.geometry, flange, config, np.zeros(1), 0.0, one, 0.1, 0.2)
+        fa.joint_cut(robot.geometry, flange, config, lo, hi, np.array([[-1.0, 1.0]]), 1)
     elements, blocked, binding = (
         _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
     )  # fmt: skip
     return _result(
         robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
-        blocked, binding, radius, predicted, fa,
+        blocked, binding, None if radius is None else rad, None if predicted is None else ahead,
+        fa, copied=True,
     )  # fmt: skip
 
 
@@ -407,14 +415,14 @@ _WARM: list = []
 
 class _PerElement:
     """Per-element sets and flags of a compiled result, computed once on first request
-    (``fastarcs.clearance`` with the arguments of the result's branch and bound;
-    copies of its arrays, which the caller may reuse)."""
+    (``fastarcs.clearance`` with the arguments of the result's branch and bound, whose
+    arrays are the result's own copies)."""
 
     __slots__ = ("args", "done", "fa")
 
     def __init__(self, fa, args) -> None:
         self.fa = fa
-        self.args = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in args)
+        self.args = args
         self.done = None
 
     def _get(self):
@@ -441,12 +449,13 @@ class _PerElement:
 
 def _result(
     geometry, flange, safety, segs, arcs, clear, joints, elements, blocked=None, binding=None,
-    radius=None, predicted=None, fa=None,
+    radius=None, predicted=None, fa=None, copied=False,
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
     ``elements``, ``blocked`` and ``binding`` may be deferred (:class:`_Deferred`)
-    when ``blocked`` and ``binding`` are given.
+    when ``blocked`` and ``binding`` are given. ``copied``: the arrays are already
+    the result's own (else copied here).
     """
     if blocked is None:
         blocked = np.array([a.is_empty for a in elements], dtype=bool)
@@ -458,10 +467,11 @@ def _result(
     else:  # the blocked elements decide (computed when first read on the compiled path)
         reason = _Deferred(lambda: _reason(result))
 
-    diag = _Diagnostics(  # arrays may be reused
-        geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy(),
-        None if predicted is None else predicted.copy(), fa,
-    )  # fmt: skip
+    if not copied:  # the caller's arrays may be reused
+        flange, segs = flange.copy(), segs.copy()
+        radius = None if radius is None else radius.copy()
+        predicted = None if predicted is None else predicted.copy()
+    diag = _Diagnostics(geometry, flange, safety, segs, radius, predicted, fa)
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
         _Deferred(diag.margin), _Deferred(diag.alpha),

@@ -76,6 +76,7 @@ from .arcs import TWO_PI, ArcSet
 __all__ = [
     "JointSinusoids",
     "alpha_rate_bound",
+    "clearance_within_joint_limits",
     "joint_limit_arcs",
     "joint_limit_arcs_by_joint",
     "joint_sinusoids",
@@ -363,6 +364,50 @@ def joint_limit_arcs(
     for arcs in joint_limit_arcs_by_joint(robot, pose, config, margin, backend="numpy"):
         out = out.intersect(arcs)
     return out
+
+
+def clearance_within_joint_limits(
+    robot, pose, config: int, margin: float, arcs: ArcSet, *, backend: str = "auto"
+) -> ArcSet:
+    """``arcs`` cut by each joint's limit arcs in turn (joint 1 first), where the cut
+    leaves something: the exact method's arcs when the task leaves the joint limits
+    (``"joint_limits_ignored"``: joints out of limits at every arm angle, e.g. A4, are
+    dropped, the others still bound the arm angle where they can).
+
+    Parameters
+    ----------
+    robot, pose, config, margin, backend
+        As :func:`joint_limit_arcs_by_joint`.
+    arcs : ArcSet
+        The arm angles to cut (the clearance arcs).
+
+    Returns
+    -------
+    ArcSet
+        The same set as the loop over :func:`joint_limit_arcs_by_joint` with
+        :meth:`ArcSet.intersect` (the compiled path in one call).
+    """
+    if not isinstance(arcs, ArcSet):
+        raise InputError(f"arcs: expected an ArcSet, got {type(arcs).__name__}")
+    fa = _kernels(backend)
+    if fa is None:
+        for joint_arcs in joint_limit_arcs_by_joint(robot, pose, config, margin, backend="numpy"):
+            cut = arcs.intersect(joint_arcs)
+            if not cut.is_empty:
+                arcs = cut
+        return arcs
+    flange, config = _fast_flange(robot, pose, config)
+    margin = positive_scalar(margin, "margin", allow_zero=True)
+    lo = np.asarray(robot.lower, dtype=float) + margin
+    hi = np.asarray(robot.upper, dtype=float) - margin
+    iv = arcs._iv
+    status, out, m = fa.joint_cut(
+        robot.geometry, flange, config, lo, hi, np.require(iv, np.float64, ("C", "W")),
+        iv.shape[0],
+    )  # fmt: skip
+    if status == _k.IKStatus.UNREACHABLE:
+        raise _unreachable(flange)
+    return _arcset(out[:m].copy())
 
 
 def alpha_rate_bound(robot, pose, alpha, config: int = _k.ELBOW_UP, *, backend: str = "auto"):
