@@ -1,8 +1,8 @@
 r"""Compiled kernels (numba) of the exact method's feasible arm-angle sets.
 
-Size: about 890 lines: one compilation unit of numba kernels that call each other
-(arcs, joint-limit sinusoids, certified clearance), kept in one file so numba's cache
-and the source digest cover them together.
+Size: about 1300 lines: one compilation unit of numba kernels that call each other
+(arcs, joint-limit sinusoids, certified clearance, the exact method's margin loops),
+kept in one file so numba's cache and the source digest cover them together.
 
 Imported lazily by :mod:`elbowroom.safety.joint_limits`, :mod:`~elbowroom.safety.clearance`
 and :mod:`~elbowroom.safety.feasible` (``backend="numba"`` or ``"auto"``); importing this
@@ -23,7 +23,15 @@ kernel                             reference (``elbowroom.safety.*``)
 :func:`clearance`                  ``_elbow_circle``, ``_lipschitz``, ``_elements``,
                                    ``_segment_phi``, ``_branch_and_bound`` and the
                                    intersection of :func:`clearance_arcs`
-:func:`feasible`                   the arcs of :func:`feasible_set`
+:func:`feasible`                   the arcs of :func:`feasible_set` with the element
+                                   sets
+:func:`union_clearance`,           the intersection of :func:`clearance`'s element
+:func:`feasible_union`             sets in one pass over all elements (what
+                                   :func:`feasible_set` calls; the element sets then
+                                   only when read)
+:func:`joint_cut`                  ``joint_limits.clearance_within_joint_limits``
+:func:`best_margins`               ``feasible._best_margins`` (to rounding)
+:func:`best_margin_angle`          the loop of ``ExactMethod._best_margin_angle``
 :func:`intersect`                  :meth:`elbowroom.safety.arcs.ArcSet.intersect`
 =================================  =================================================
 

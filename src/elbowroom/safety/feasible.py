@@ -1,7 +1,7 @@
 r"""Feasible arm-angle sets: joint-limit arcs and certified clearance arcs combined.
 
-Size: about 440 lines: :func:`feasible_set` and its result type with lazily
-computed diagnostics, and the exact method's target rule. The two factors are
+Size: about 620 lines: :func:`feasible_set` and its result type with lazily
+computed diagnostics, the exact method's target rule and its compiled helpers. The two factors are
 computed in :mod:`~elbowroom.safety.joint_limits` (exact, closed form) and
 :mod:`~elbowroom.safety.clearance` (certified to ``tol``); their public names are
 re-exported here, where callers have always imported them.

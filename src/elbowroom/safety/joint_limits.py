@@ -1,6 +1,6 @@
 r"""Joint-limit arm-angle sets in closed form, and the arm-angle rate bound.
 
-Size: about 420 lines: the joint sinusoids (:class:`JointSinusoids`), the exact
+Size: about 460 lines: the joint sinusoids (:class:`JointSinusoids`), the exact
 joint-limit arcs built from them and the speed-derived rate bound, which uses the
 same sinusoids' derivatives. The clearance arcs are in
 :mod:`~elbowroom.safety.clearance`, their combination in
