@@ -442,11 +442,15 @@ def test_union_kernel_is_the_intersection_of_the_element_sets():
             seen["pairs"] += int(moved.any())
         args = _kernel_args(pose, segs, tol, required, radius, predicted)
         status, clear, n = FA.union_clearance(*args)
-        ref_status, _, _, ref_clear, _ = FA.clearance(*args)
+        ref_status, elem, off, ref_clear, _ = FA.clearance(*args)
         assert status == ref_status, case
         if status != 0:
             continue
         np.testing.assert_array_equal(clear, _proper(ref_clear), err_msg=f"case {case}")
+        # the early-stopping flags: empty (1), full circle (2), neither (0), per element
+        sets = [ArcSet._from_canonical(elem[off[j] : off[j + 1]]) for j in range(k)]
+        want = [1 if a.is_empty else 2 if a.is_full else 0 for a in sets]
+        assert FA.element_flags(*args)[1].tolist() == want, case
         seen["partial"] += 0 < n and not ArcSet._from_canonical(clear).is_full
     assert seen["partial"] > 50 and seen["pairs"] > 50 and seen["crowd"] > 50
 

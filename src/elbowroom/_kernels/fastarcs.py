@@ -719,7 +719,9 @@ def _dot3(a, b):
 
 
 @_jit
-def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b):
+def _refine(
+    el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b, stop
+):
     """Certified {alpha : Phi_k >= 0} of one element in finest-grid integer cells.
 
     Depth-first halving from the whole circle (module docstring). A cell carries
@@ -757,7 +759,10 @@ def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st
         st_b[0, j] = mid[j]
     top = 1
     n = 0
+    any_bad = False
     while top > 0:
+        if stop and any_bad and n > 0:
+            break
         top -= 1
         d, i, mask = st_d[top], st_i[top], st_m[top]
         width = TWO_PI / float(np.int64(1) << d)
@@ -765,6 +770,7 @@ def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st
         if d == depth_max:  # a leaf: the sign at its midpoint
             v = _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
             good = v >= 0.0
+            any_bad = any_bad or not good
         else:
             bound = lip * (0.5 * width)
             bound2 = lip2 * (0.5 * width)
@@ -797,6 +803,7 @@ def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st
                             bad = True
                             break
             if bad:
+                any_bad = True
                 continue
             if mask == 0:
                 good = True
@@ -825,7 +832,7 @@ def _refine(el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st
                 cells[n, 0] = lo
                 cells[n, 1] = hi
                 n += 1
-    return cells, n
+    return cells, n, any_bad
 
 
 @_jit
@@ -950,9 +957,9 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     st_ab = np.empty((2, size, 6))
     total = 0
     for k in range(n_elem):
-        cells, n = _refine(
+        cells, n, _ = _refine(
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], False,
         )  # fmt: skip
         elem = _grow(elem, total + n)
         for j in range(n):
@@ -966,6 +973,38 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
         total += n
         off[k + 1] = total
     return 0, elem[:total], off, clear[:n_clear], n_clear
+
+
+@_jit
+def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """Per element whether its set of :func:`clearance` is empty and whether it is the
+    full circle, without the set: each element's :func:`_refine` stops as soon as it
+    has found a feasible and an infeasible cell.
+
+    Returns ``(status, flags)``: status as :func:`clearance`'s; ``flags`` (K,) int64,
+    1 empty, 2 full circle, 0 neither (``feasible``'s element flags).
+    """
+    n_elem = segs.shape[0]
+    flags = np.zeros(n_elem, dtype=np.int64)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, flags
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, flags
+    cells = np.empty((16, 2), dtype=np.int64)
+    size = COARSE_BITS + SPLIT_BITS * levels + 3
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    for k in range(n_elem):
+        cells, n, any_bad = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], True,
+        )  # fmt: skip
+        if n == 0:
+            flags[k] = 1
+        elif not any_bad:
+            flags[k] = 2
+    return 0, flags
 
 
 @_jit

@@ -395,6 +395,7 @@ def _fast_feasible(
     if not _WARM:  # the first call of the process: compile (or load) the lazy kernels too,
         _WARM.append(True)  # outside the control loop (control/warmup.py runs this first)
         per.elements()
+        fa.element_flags(*args)
         one = np.zeros((1, 2, 3))  # (also where this call has no element)
         fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
         fa.best_margin_angle(robot.geometry, flange, config, np.zeros(1), 0.0, one, 0.1, 0.2)
@@ -416,35 +417,39 @@ _WARM: list = []
 class _PerElement:
     """Per-element sets and flags of a compiled result, computed once on first request
     (``fastarcs.clearance`` with the arguments of the result's branch and bound, whose
-    arrays are the result's own copies)."""
+    arrays are the result's own copies). The flags alone (``blocked``, ``binding``:
+    what ``reason`` and ``offending`` need) come from ``fastarcs.element_flags``, which
+    stops each element's search once its set is known to be neither empty nor full."""
 
-    __slots__ = ("args", "done", "fa")
+    __slots__ = ("args", "done", "fa", "flags")
 
     def __init__(self, fa, args) -> None:
         self.fa = fa
         self.args = args
         self.done = None
-
-    def _get(self):
-        if self.done is None:
-            _, elem, off, _, _ = self.fa.clearance(*self.args)
-            off = off.tolist()
-            sets = tuple(_split(elem, off))
-            self.done = (
-                sets,
-                np.array([a.is_empty for a in sets], dtype=bool),
-                np.array([not a.is_full for a in sets], dtype=bool),
-            )
-        return self.done
+        self.flags = None
 
     def elements(self) -> tuple[ArcSet, ...]:
-        return self._get()[0]
+        if self.done is None:
+            _, elem, off, _, _ = self.fa.clearance(*self.args)
+            self.done = tuple(_split(elem, off.tolist()))
+        return self.done
+
+    def _flags(self) -> np.ndarray:
+        if self.flags is None:
+            if self.done is not None:
+                self.flags = np.array(
+                    [1 if a.is_empty else 2 if a.is_full else 0 for a in self.done], dtype=np.int64
+                )
+            else:
+                self.flags = self.fa.element_flags(*self.args)[1]
+        return self.flags
 
     def blocked(self) -> np.ndarray:
-        return self._get()[1]
+        return self._flags() == 1
 
     def binding(self) -> np.ndarray:
-        return self._get()[2]
+        return self._flags() != 2
 
 
 def _result(
@@ -475,7 +480,7 @@ def _result(
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
         _Deferred(diag.margin), _Deferred(diag.alpha),
-        -1 if isinstance(reason, str) else _Deferred(lambda: _offending(result)),
+        -1 if isinstance(reason, str) else _Deferred(lambda: _offending(result, diag)),
         reason,
     )  # fmt: skip
     return result
@@ -531,18 +536,32 @@ class _Diagnostics:
     def margin(self) -> np.ndarray:
         return self._get()[0]
 
+    def margin_of(self, idx: np.ndarray) -> np.ndarray:
+        """The best margins of the elements ``idx`` (each element's alone: the same
+        values as in the full array)."""
+        if self.best is not None:
+            return self.best[0][idx]
+        geometry, flange, safety, segs, radius, predicted, fa = self.args
+        return _best_margins(
+            geometry, flange, safety, np.ascontiguousarray(segs[idx]),
+            None if radius is None else np.ascontiguousarray(radius[idx]),
+            None if predicted is None else np.ascontiguousarray(predicted[idx]), fa,
+        )[0]  # fmt: skip
+
     def alpha(self) -> np.ndarray:
         return self._get()[1]
 
 
-def _offending(res: FeasibleResult) -> int:
-    """The offending element of an infeasible result (FeasibleResult.offending)."""
+def _offending(res: FeasibleResult, diag: _Diagnostics) -> int:
+    """The offending element of an infeasible result (FeasibleResult.offending): the
+    best margins of the candidates only (the blocked or the binding elements), unless
+    all are known already."""
     if res.reason == "combined":
         return -1
-    if res.reason == "obstacle":
-        blocked = res.blocked
-        return int(np.flatnonzero(blocked)[np.argmin(res.best_margin[blocked])])
-    return int(np.argmin(np.where(res.binding, res.best_margin, np.inf)))
+    cand = np.flatnonzero(res.blocked if res.reason == "obstacle" else res.binding)
+    if cand.size == 0:  # (no binding element: argmin over all-inf margins)
+        return 0
+    return int(cand[np.argmin(diag.margin_of(cand))])
 
 
 def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None, fa=None):
