@@ -1,8 +1,8 @@
 r"""Compiled kernels (numba) of the exact method's feasible arm-angle sets.
 
-Size: about 890 lines: one compilation unit of numba kernels that call each other
-(arcs, joint-limit sinusoids, certified clearance), kept in one file so numba's cache
-and the source digest cover them together.
+Size: about 1300 lines: one compilation unit of numba kernels that call each other
+(arcs, joint-limit sinusoids, certified clearance, the exact method's margin loops),
+kept in one file so numba's cache and the source digest cover them together.
 
 Imported lazily by :mod:`elbowroom.safety.joint_limits`, :mod:`~elbowroom.safety.clearance`
 and :mod:`~elbowroom.safety.feasible` (``backend="numba"`` or ``"auto"``); importing this
@@ -23,7 +23,15 @@ kernel                             reference (``elbowroom.safety.*``)
 :func:`clearance`                  ``_elbow_circle``, ``_lipschitz``, ``_elements``,
                                    ``_segment_phi``, ``_branch_and_bound`` and the
                                    intersection of :func:`clearance_arcs`
-:func:`feasible`                   the arcs of :func:`feasible_set`
+:func:`feasible`                   the arcs of :func:`feasible_set` with the element
+                                   sets
+:func:`union_clearance`,           the intersection of :func:`clearance`'s element
+:func:`feasible_union`             sets in one pass over all elements (what
+                                   :func:`feasible_set` calls; the element sets then
+                                   only when read)
+:func:`joint_cut`                  ``joint_limits.clearance_within_joint_limits``
+:func:`best_margins`               ``feasible._best_margins`` (to rounding)
+:func:`best_margin_angle`          the loop of ``ExactMethod._best_margin_angle``
 :func:`intersect`                  :meth:`elbowroom.safety.arcs.ArcSet.intersect`
 =================================  =================================================
 
@@ -59,13 +67,16 @@ pose check are the core's (:mod:`elbowroom._kernels.fastik`).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from ..kinematics._ik_core import ELBOW_SINGULAR, REACH_TOL, SINGULAR_TOL, UNREACHABLE
 from ..safety.clearance import _DEN_TINY as DEN_TINY
 from ..safety.clearance import _N_COARSE, _SPLIT, CERT_SLACK
-from ._jit import make_jit
+from . import fastgeom_numba
+from ._jit import DEPENDENCIES, make_jit
+from .fastgeom_numba import key_points, segment_margin
 from .fastik import fk_core, ik_into
 
 #: The reference's 32-way grids as bit counts (clearance._N_COARSE, clearance._SPLIT).
@@ -83,8 +94,9 @@ TWO_PI = 2.0 * math.pi
 JCAP = 64
 
 # The constants above are the reference modules' own (one definition each); numba
-# freezes them into the machine code, and make_jit keys the cache on their values.
-_jit = make_jit(globals())
+# freezes them into the machine code, and make_jit keys the cache on their values and
+# on the sources compiled in (the IK core, fastik, and fastgeom_numba's margins).
+_jit = make_jit(globals(), (*DEPENDENCIES, Path(fastgeom_numba.__file__)))
 
 
 # --------------------------------------------------------------------------- interval sets
@@ -474,6 +486,33 @@ def _rate_bound_at(sh, wr, g2, g6, alpha, max_speed, constant):
 
 
 @_jit
+def joint_cut(geom, f, config, lo, hi, arcs, n):
+    """``arcs[:n]`` intersected with joint 1's limit arcs, then joint 2's, ..., each only
+    where that leaves something (``joint_limits.clearance_within_joint_limits``).
+
+    Returns ``(status, out, m)``: the IK status at alpha = 0 (``UNREACHABLE``:
+    nothing meaningful) and the result's ``m`` intervals ``out[:m]``.
+    """
+    per_joint = np.empty((7, JCAP, 2))
+    counts = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    status, _ = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
+    cur = np.empty((max(n, 1) + 2, 2))
+    m = _copy(arcs, n, cur)
+    if status == UNREACHABLE:
+        return status, cur, 0
+    tmp = np.empty((m + 2, 2))
+    for j in range(7):
+        if counts[j] == 0:
+            continue
+        tmp, k = intersect(cur, m, per_joint[j], counts[j], tmp)
+        if k > 0:
+            cur = _grow(cur, k)
+            m = _copy(tmp, k, cur)
+    return status, cur, m
+
+
+@_jit
 def rate_bound(geom, f, config, alpha, max_speed, out):
     """``alpha_rate_bound`` at the arm angles ``alpha`` (n,) into ``out`` (n,).
 
@@ -568,19 +607,19 @@ def _cone_phi_min(s0, sd, ww, wd, dd, length, r0, r1):
 
 
 #: Bits of the per-cell mask of solids still to evaluate: upper-arm cone, forearm
-#: cone, elbow sphere.
+#: cone, elbow sphere; the next three bits are the same solids against the element's
+#: predicted position (``partner`` of :func:`clearance`), when it has one.
 ALL_TERMS = 7
+PAIR_TERMS = 63
 
 
 @_jit
-def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
-    """The three terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
+def _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask, out, o):
+    """The three terms of element ``k`` at the arm angle of (cos, sin) = (``ca``, ``sa``).
 
-    Only the terms whose bit is set in ``mask`` are written to ``out`` (3,);
-    returns their minimum (``inf`` for an empty mask). ``el`` (K, 11): X0.E
-    (3 sinusoid coefficients), D.E (3), |X0|^2, X0.D, |D|^2, X0.W, D.W.
+    Only the terms whose bit is set in ``mask`` (3 bits) are written, to
+    ``out[o:o + 3]``; returns their minimum (``inf`` for an empty mask).
     """
-    ca, sa = math.cos(alpha), math.sin(alpha)
     xe = el[k, 0] * ca + el[k, 1] * sa + el[k, 2]
     de = el[k, 3] * ca + el[k, 4] * sa + el[k, 5]
     pp, pd, dd = el[k, 6], el[k, 7], el[k, 8]
@@ -589,20 +628,42 @@ def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
     best = math.inf
     if mask & 1:
         v = _cone_phi_min(xe / l1, de / l1, pp, pd, dd, l1, r_min, r_max)
-        out[0] = v
+        out[o] = v
         best = v if v < best else best
     if mask & 2:
         v = _cone_phi_min(
             (el[k, 9] - xe - ew + l1 * l1) / l2, (el[k, 10] - de) / l2, ww2, wd2, dd, l2,
             r_max, r_min,
         )  # fmt: skip
-        out[1] = v
+        out[o + 1] = v
         best = v if v < best else best
     if mask & 4:
         t = -wd2 / (dd if dd > 0.0 else 1.0)
         t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         v = math.sqrt(max(ww2 + t * (2.0 * wd2 + t * dd), 0.0)) - r_max
-        out[2] = v
+        out[o + 2] = v
+        best = v if v < best else best
+    return best
+
+
+@_jit
+def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
+    """The terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
+
+    Only the terms whose bit is set in ``mask`` are written to ``out`` (6,): bits
+    0-2 of element ``k`` (row ``k`` of ``el``), bits 3-5 of its predicted position
+    (row ``K + k``, :func:`clearance`'s ``partner``); returns their minimum
+    (``inf`` for an empty mask). ``el`` (2K, 11): X0.E (3 sinusoid coefficients),
+    D.E (3), |X0|^2, X0.D, |D|^2, X0.W, D.W. The minimum over both positions is
+    the indicator of their union (a point clears both iff it clears each).
+    """
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    best = math.inf
+    if mask & ALL_TERMS:
+        best = _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask & ALL_TERMS, out, 0)
+    if mask > ALL_TERMS:
+        n_elem = el.shape[0] // 2
+        v = _terms_at(el, n_elem + k, ca, sa, ew, l1, l2, r_min, r_max, mask >> 3, out, 3)
         best = v if v < best else best
     return best
 
@@ -611,7 +672,8 @@ def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
 def segment_phi(el, k, alpha, ew, l1, l2, r_min, r_max):
     """``clearance._segment_phi`` of element ``k`` at one arm angle (all three terms)."""
     out = np.empty(3)
-    return _terms(el, k, alpha, ew, l1, l2, r_min, r_max, ALL_TERMS, out)
+    return _terms_at(el, k, math.cos(alpha), math.sin(alpha), ew, l1, l2, r_min, r_max,
+                     ALL_TERMS, out, 0)  # fmt: skip
 
 
 @_jit
@@ -657,7 +719,9 @@ def _dot3(a, b):
 
 
 @_jit
-def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b):
+def _refine(
+    el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b, stop
+):
     """Certified {alpha : Phi_k >= 0} of one element in finest-grid integer cells.
 
     Depth-first halving from the whole circle (module docstring). A cell carries
@@ -671,21 +735,34 @@ def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_
     reference. Writes merged ``[lo, hi)`` integer cells to ``cells`` (n, 2) int64
     and returns ``(cells, n)``. Work arrays (depth = ``5 + 5 levels``): ``st_i``
     (depth + 3, 3) int64, the stack's (depth, index, term mask); ``st_a``, ``st_b``
-    (depth + 3, 3), its cells' term values at their two end points (the last row of
+    (depth + 3, 6), its cells' term values at their two end points (the last row of
     ``st_a`` is scratch).
+
+    With ``mask0 = PAIR_TERMS`` the element's predicted position (row ``K + k`` of
+    ``el``, Lipschitz bound ``lip2``) is refined in the same pass: its three terms
+    are three more bits of the mask, each certified with its own position's bound,
+    and a cell is feasible where all six are. Each position's decisions are the
+    ones its own refinement would take at that cell (the rules above, per
+    position: a midpoint label below ``CERT_SLACK`` decides that position's bits
+    only), so the result is the intersection of the two positions' certified sets,
+    found in one pass: where one position is certified infeasible, the other's
+    boundary is not refined (:func:`clearance`).
     """
     depth_max = COARSE_BITS + SPLIT_BITS * levels
     st_d, st_m = st_i[:, 0], st_i[:, 2]
     st_i = st_i[:, 1]
     mid = st_a[-1]
-    _terms(el, k, -PI, ew, l1, l2, r_min, r_max, ALL_TERMS, mid)
-    st_d[0], st_i[0], st_m[0] = 0, 0, ALL_TERMS
-    for j in range(3):  # -pi and pi are the same arm angle
+    _terms(el, k, -PI, ew, l1, l2, r_min, r_max, mask0, mid)
+    st_d[0], st_i[0], st_m[0] = 0, 0, mask0
+    for j in range(6):  # -pi and pi are the same arm angle
         st_a[0, j] = mid[j]
         st_b[0, j] = mid[j]
     top = 1
     n = 0
+    any_bad = False
     while top > 0:
+        if stop and any_bad and n > 0:
+            break
         top -= 1
         d, i, mask = st_d[top], st_i[top], st_m[top]
         width = TWO_PI / float(np.int64(1) << d)
@@ -693,37 +770,380 @@ def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_
         if d == depth_max:  # a leaf: the sign at its midpoint
             v = _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
             good = v >= 0.0
+            any_bad = any_bad or not good
         else:
             bound = lip * (0.5 * width)
-            if bound <= CERT_SLACK and d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
+            bound2 = lip2 * (0.5 * width)
+            bad = False
+            if d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
                 # below the rounding of the evaluation: the reference's midpoint label
-                v = _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
-                good = v >= 0.0
-            else:
-                bad = False
-                for j in range(3):
+                # (of each position whose bound is that small)
+                flat = 0
+                if bound <= CERT_SLACK:
+                    flat |= mask & ALL_TERMS
+                if bound2 <= CERT_SLACK:
+                    flat |= mask & (PAIR_TERMS - ALL_TERMS)
+                if flat:
+                    alpha = -PI + (i + 0.5) * width
+                    if flat & ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ALL_TERMS, mid)
+                        bad = v < 0.0
+                    if not bad and flat > ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ~ALL_TERMS, mid)
+                        bad = v < 0.0
+                    mask &= ~flat
+            if not bad:
+                for j in range(6):
                     if mask & (1 << j):
+                        b = bound if j < 3 else bound2
                         mean = 0.5 * (st_a[top, j] + st_b[top, j])
-                        if mean - bound > CERT_SLACK:
+                        if mean - b > CERT_SLACK:
                             mask &= ~(1 << j)
-                        elif mean + bound < -CERT_SLACK:
+                        elif mean + b < -CERT_SLACK:
+                            bad = True
+                            break
+            if bad:
+                any_bad = True
+                continue
+            if mask == 0:
+                good = True
+            else:
+                _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
+                # right child (mid, b) below, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1], st_m[top + 1] = d + 1, 2 * i, mask
+                for j in range(6):
+                    st_a[top + 1, j] = st_a[top, j]
+                    st_b[top + 1, j] = mid[j]
+                    st_a[top, j] = mid[j]
+                st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
+                top += 2
+                continue
+        if good:
+            shift = depth_max - d
+            lo = i << shift
+            hi = (i + 1) << shift
+            if n > 0 and cells[n - 1, 1] == lo:
+                cells[n - 1, 1] = hi
+            else:
+                if n >= cells.shape[0]:
+                    grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
+                    grown[:n] = cells[:n]
+                    cells = grown
+                cells[n, 0] = lo
+                cells[n, 1] = hi
+                n += 1
+    return cells, n, any_bad
+
+
+@_jit
+def finite(segs):
+    for k in range(segs.shape[0]):
+        for e in range(2):
+            for i in range(3):
+                if not math.isfinite(segs[k, e, i]):
+                    return False
+    return True
+
+
+@_jit
+def _same(segs, partner, k):
+    """Element ``k`` of ``partner`` is element ``k`` of ``segs`` (bit for bit)."""
+    for e in range(2):
+        for i in range(3):
+            if segs[k, e, i] != partner[k, e, i]:
+                return False
+    return True
+
+
+@_jit
+def _table(geom, f, segs, partner, l_phi):
+    """The alpha-independent scalars of ``clearance._elements`` and ``_lipschitz``.
+
+    Returns ``(ok, el, lips, masks, ew, l1, l2)``: ``ok`` False if the wrist is out of
+    reach; ``el`` (2K, 11) the rows of :func:`_terms` (row ``K + k``: element k's
+    predicted position, filled only where it has one), ``lips`` (2K,) their
+    Lipschitz bounds, ``masks`` (K,) the initial term mask of each element
+    (``PAIR_TERMS`` with a predicted position, else ``ALL_TERMS``).
+    """
+    n_elem = segs.shape[0]
+    el = np.empty((2 * n_elem, 11))
+    lips = np.zeros(2 * n_elem)
+    masks = np.empty(n_elem, dtype=np.int64)
+    ok, ps, pw, u, centre, radius, v0, w0 = _circle(geom, f)
+    if not ok:
+        return False, el, lips, masks, 0.0, 0.0, 0.0
+    w = pw - ps
+    cs = centre - ps
+    axial = _dot3(cs, u)
+    bv = radius * v0
+    bw = radius * w0
+    bu = axial * u
+    l1 = math.hypot(axial, radius)
+    tail = w - (cs + bv)
+    l2 = math.sqrt(_dot3(tail, tail))
+    ew = axial * math.sqrt(_dot3(w, w))
+    p0 = np.empty(3)
+    dv = np.empty(3)
+    for r in range(2 * n_elem):
+        k = r if r < n_elem else r - n_elem
+        src = segs if r < n_elem else partner
+        if r >= n_elem:
+            masks[k] = ALL_TERMS if _same(segs, partner, k) else PAIR_TERMS
+            if masks[k] == ALL_TERMS:
+                continue
+        for i in range(3):
+            p0[i] = src[k, 0, i] - ps[i]
+            dv[i] = src[k, 1, i] - src[k, 0, i]
+        el[r, 0], el[r, 1], el[r, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
+        el[r, 3], el[r, 4], el[r, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
+        el[r, 6], el[r, 7], el[r, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
+        el[r, 9], el[r, 10] = _dot3(p0, w), _dot3(dv, w)
+        # _lipschitz: rho_max over the two end points
+        rho = 0.0
+        for e in range(2):
+            rx, ry, rz = src[k, e, 0] - ps[0], src[k, e, 1] - ps[1], src[k, e, 2] - ps[2]
+            along = rx * u[0] + ry * u[1] + rz * u[2]
+            px, py, pz = rx - along * u[0], ry - along * u[1], rz - along * u[2]
+            rr = math.sqrt(px * px + py * py + pz * pz)
+            rho = rr if rr > rho else rho
+        lips[r] = l_phi * rho
+    return True, el, lips, masks, ew, l1, l2
+
+
+@_jit
+def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """Per-element certified clearance arcs and their intersection.
+
+    Parameters
+    ----------
+    geom : (d_bs, d_se, d_ew, d_wf), m
+    f : (4, 4) flange pose, base frame
+    segs : (K, 2, 3) obstacle segments, base frame, m
+    seg_radius : (K,) the elements' radii, m (capsules): element k's radii grow by it
+    r_min, r_max : cone radii with the required margin added, m
+    l_phi : Lipschitz constant of the indicator per unit of distance from the axis
+    levels : number of 32-way levels of the reference (its finest grid)
+    partner : (K, 2, 3) each element's predicted position, base frame, m, with the
+        same radius (``segs`` itself, or a row equal to the element's: none).
+        Element k then stands for the union of both positions: its arcs are the
+        intersection of the two positions' certified arcs (:func:`_refine`).
+
+    Returns
+    -------
+    status : 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``
+    elem : (N, 2) the element arcs' intervals, element k's in ``elem[off[k]:off[k+1]]``
+    off : (K + 1,) int64
+    clear : (M, 2) the intersection over the elements (full circle for K = 0)
+    n_clear : int
+    """
+    n_elem = segs.shape[0]
+    off = np.zeros(n_elem + 1, dtype=np.int64)
+    elem = np.empty((max(4 * n_elem, 4), 2))
+    clear = np.empty((8, 2))
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, elem[:0], off, clear[:0], 0
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, elem[:0], off, clear[:0], 0
+    n_clear = _set_full(clear)
+    if n_elem == 0:
+        return 0, elem[:0], off, clear[:n_clear], n_clear
+    fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
+    step = TWO_PI / fine
+    cells = np.empty((16, 2), dtype=np.int64)
+    scratch = np.empty((8, 2))
+    size = COARSE_BITS + SPLIT_BITS * levels + 3  # the stack, plus the scratch row
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    total = 0
+    for k in range(n_elem):
+        cells, n, _ = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], False,
+        )  # fmt: skip
+        elem = _grow(elem, total + n)
+        for j in range(n):
+            lo = cells[j, 0]
+            hi = cells[j, 1]
+            elem[total + j, 0] = max(-PI + lo * step, -PI)
+            elem[total + j, 1] = PI if float(hi) == fine else min(-PI + hi * step, PI)
+        scratch, m = intersect(clear, n_clear, elem[total:], n, scratch)
+        clear = _grow(clear, m)
+        n_clear = _copy(scratch, m, clear)
+        total += n
+        off[k + 1] = total
+    return 0, elem[:total], off, clear[:n_clear], n_clear
+
+
+@_jit
+def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """Per element whether its set of :func:`clearance` is empty and whether it is the
+    full circle, without the set: each element's :func:`_refine` stops as soon as it
+    has found a feasible and an infeasible cell.
+
+    Returns ``(status, flags)``: status as :func:`clearance`'s; ``flags`` (K,) int64,
+    1 empty, 2 full circle, 0 neither (``feasible``'s element flags).
+    """
+    n_elem = segs.shape[0]
+    flags = np.zeros(n_elem, dtype=np.int64)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, flags
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, flags
+    cells = np.empty((16, 2), dtype=np.int64)
+    size = COARSE_BITS + SPLIT_BITS * levels + 3
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    for k in range(n_elem):
+        cells, n, any_bad = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], True,
+        )  # fmt: skip
+        if n == 0:
+            flags[k] = 1
+        elif not any_bad:
+            flags[k] = 2
+    return 0, flags
+
+
+@_jit
+def _cell_terms(el, k, mask, ca, sa, ew, l1, l2, r_lo, r_hi, out):
+    """The terms of element ``k`` (``mask``: 6 bits, :func:`_terms`) at the arm angle of
+    (cos, sin) = (``ca``, ``sa``) into ``out`` (6,); returns their minimum."""
+    best = math.inf
+    if mask & ALL_TERMS:
+        best = _terms_at(el, k, ca, sa, ew, l1, l2, r_lo, r_hi, mask & ALL_TERMS, out, 0)
+    if mask > ALL_TERMS:
+        v = _terms_at(el, el.shape[0] // 2 + k, ca, sa, ew, l1, l2, r_lo, r_hi, mask >> 3, out, 3)
+        best = v if v < best else best
+    return best
+
+
+@_jit
+def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
+    """Certified {alpha : Phi_k >= 0 for every k} in finest-grid integer cells.
+
+    :func:`_refine` of all elements in one depth-first pass: a cell carries every
+    element's term mask and end-point values; each element takes at the cell the
+    decision its own :func:`_refine` would take (certified feasible: its bits are
+    dropped; certified infeasible or labelled infeasible below ``CERT_SLACK``: the
+    cell is infeasible), the cell is feasible when no element is left and split
+    otherwise, and a leaf is feasible iff every element left is at its midpoint.
+    So a leaf is feasible iff it is in every element's certified set: the result
+    is the intersection of the elements' sets (of :func:`clearance`), up to a
+    zero-width arc where one element's set ends exactly where another's begins
+    (a point the intersection of closed intervals keeps), found without refining
+    the boundaries of an element inside another element's certified infeasible
+    arcs. ``r_lo``, ``r_hi`` (K,) the elements' cone radii with the margin and their
+    radii added. Writes merged ``[lo, hi)`` cells to ``cells`` (n, 2) int64 and
+    returns ``(cells, n)``.
+    """
+    n_elem = masks.shape[0]
+    depth_max = COARSE_BITS + SPLIT_BITS * levels
+    size = depth_max + 3
+    st_d = np.empty(size, dtype=np.int64)
+    st_i = np.empty(size, dtype=np.int64)
+    st_m = np.empty((size, n_elem), dtype=np.int64)
+    st_a = np.empty((size, n_elem, 6))
+    st_b = np.empty((size, n_elem, 6))
+    mid = np.empty((n_elem, 6))
+    ca, sa = math.cos(-PI), math.sin(-PI)
+    for k in range(n_elem):
+        _cell_terms(el, k, masks[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+        st_m[0, k] = masks[k]
+        for j in range(6):  # -pi and pi are the same arm angle
+            st_a[0, k, j] = mid[k, j]
+            st_b[0, k, j] = mid[k, j]
+    st_d[0], st_i[0] = 0, 0
+    top = 1
+    n = 0
+    while top > 0:
+        top -= 1
+        d, i = st_d[top], st_i[top]
+        m = st_m[top]
+        width = TWO_PI / float(np.int64(1) << d)
+        alpha = -PI + (i + 0.5) * width
+        good = False
+        if d == depth_max:  # a leaf: the sign at its midpoint
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            v = math.inf
+            for k in range(n_elem):
+                if m[k]:
+                    w = _cell_terms(el, k, m[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    v = w if w < v else v
+            good = v >= 0.0
+        else:
+            half = 0.5 * width
+            ref_level = d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0
+            have_cs = False
+            bad = False
+            active = 0
+            for k in range(n_elem):
+                mk = m[k]
+                if mk == 0:
+                    continue
+                bound = lips[k] * half
+                bound2 = lips[n_elem + k] * half
+                if ref_level:
+                    # below the rounding of the evaluation: the reference's midpoint
+                    # label (of each position whose bound is that small)
+                    flat = 0
+                    if bound <= CERT_SLACK:
+                        flat |= mk & ALL_TERMS
+                    if bound2 <= CERT_SLACK:
+                        flat |= mk & (PAIR_TERMS - ALL_TERMS)
+                    if flat:
+                        if not have_cs:
+                            ca, sa = math.cos(alpha), math.sin(alpha)
+                            have_cs = True
+                        if flat & ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if not bad and flat > ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ~ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if bad:
+                            break
+                        mk &= ~flat
+                for j in range(6):
+                    if mk & (1 << j):
+                        b = bound if j < 3 else bound2
+                        mean = 0.5 * (st_a[top, k, j] + st_b[top, k, j])
+                        if mean - b > CERT_SLACK:
+                            mk &= ~(1 << j)
+                        elif mean + b < -CERT_SLACK:
                             bad = True
                             break
                 if bad:
-                    continue
-                if mask == 0:
-                    good = True
-                else:
-                    _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
-                    # right child (mid, b) below, left child (a, mid) on top
-                    st_d[top + 1], st_i[top + 1], st_m[top + 1] = d + 1, 2 * i, mask
-                    for j in range(3):
-                        st_a[top + 1, j] = st_a[top, j]
-                        st_b[top + 1, j] = mid[j]
-                        st_a[top, j] = mid[j]
-                    st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
-                    top += 2
-                    continue
+                    break
+                m[k] = mk
+                if mk:
+                    active += 1
+            if bad:
+                continue
+            if active == 0:
+                good = True
+            else:
+                if not have_cs:
+                    ca, sa = math.cos(alpha), math.sin(alpha)
+                # right child (mid, b) stays in this row, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1] = d + 1, 2 * i
+                st_d[top], st_i[top] = d + 1, 2 * i + 1
+                for k in range(n_elem):
+                    mk = m[k]
+                    st_m[top + 1, k] = mk
+                    if mk == 0:
+                        continue
+                    _cell_terms(el, k, mk, ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    for j in range(6):
+                        st_a[top + 1, k, j] = st_a[top, k, j]
+                        st_b[top + 1, k, j] = mid[k, j]
+                        st_a[top, k, j] = mid[k, j]
+                top += 2
+                continue
         if good:
             shift = depth_max - d
             lo = i << shift
@@ -742,110 +1162,73 @@ def _refine(el, k, lip, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_
 
 
 @_jit
-def finite(segs):
-    for k in range(segs.shape[0]):
-        for e in range(2):
-            for i in range(3):
-                if not math.isfinite(segs[k, e, i]):
-                    return False
-    return True
+def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """The intersection of :func:`clearance`'s element arcs, without the element arcs.
 
-
-@_jit
-def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels):
-    """Per-element certified clearance arcs and their intersection.
-
-    Parameters
-    ----------
-    geom : (d_bs, d_se, d_ew, d_wf), m
-    f : (4, 4) flange pose, base frame
-    segs : (K, 2, 3) obstacle segments, base frame, m
-    seg_radius : (K,) the elements' radii, m (capsules): element k's radii grow by it
-    r_min, r_max : cone radii with the required margin added, m
-    l_phi : Lipschitz constant of the indicator per unit of distance from the axis
-    levels : number of 32-way levels of the reference (its finest grid)
-
-    Returns
-    -------
-    status : 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``
-    elem : (N, 2) the element arcs' intervals, element k's in ``elem[off[k]:off[k+1]]``
-    off : (K + 1,) int64
-    clear : (M, 2) the intersection over the elements (full circle for K = 0)
-    n_clear : int
+    The same arguments as :func:`clearance` (``partner``: ``segs`` for none); one
+    branch and bound over all elements (:func:`_refine_all`). Returns
+    ``(status, clear, n_clear)``: status 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``, the
+    intervals (n_clear, 2) (the full circle for K = 0).
     """
     n_elem = segs.shape[0]
-    off = np.zeros(n_elem + 1, dtype=np.int64)
-    elem = np.empty((max(4 * n_elem, 4), 2))
     clear = np.empty((8, 2))
-    if not finite(segs):
-        return BAD_OBSTACLE, elem[:0], off, clear[:0], 0
-    ok, ps, pw, u, centre, radius, v0, w0 = _circle(geom, f)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, clear[:0], 0
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
     if not ok:
-        return UNREACHABLE, elem[:0], off, clear[:0], 0
-    n_clear = _set_full(clear)
+        return UNREACHABLE, clear[:0], 0
     if n_elem == 0:
-        return 0, elem[:0], off, clear[:n_clear], n_clear
-    # _elements
-    w = pw - ps
-    cs = centre - ps
-    axial = _dot3(cs, u)
-    bv = radius * v0
-    bw = radius * w0
-    bu = axial * u
-    l1 = math.hypot(axial, radius)
-    tail = w - (cs + bv)
-    l2 = math.sqrt(_dot3(tail, tail))
-    ew = axial * math.sqrt(_dot3(w, w))
-    el = np.empty((n_elem, 11))
-    lips = np.empty(n_elem)
-    p0 = np.empty(3)
-    dv = np.empty(3)
+        n_clear = _set_full(clear)
+        return 0, clear[:n_clear], n_clear
+    r_lo = np.empty(n_elem)
+    r_hi = np.empty(n_elem)
     for k in range(n_elem):
-        for i in range(3):
-            p0[i] = segs[k, 0, i] - ps[i]
-            dv[i] = segs[k, 1, i] - segs[k, 0, i]
-        el[k, 0], el[k, 1], el[k, 2] = _dot3(p0, bv), _dot3(p0, bw), _dot3(p0, bu)
-        el[k, 3], el[k, 4], el[k, 5] = _dot3(dv, bv), _dot3(dv, bw), _dot3(dv, bu)
-        el[k, 6], el[k, 7], el[k, 8] = _dot3(p0, p0), _dot3(p0, dv), _dot3(dv, dv)
-        el[k, 9], el[k, 10] = _dot3(p0, w), _dot3(dv, w)
-        # _lipschitz: rho_max over the two end points
-        rho = 0.0
-        for e in range(2):
-            rx, ry, rz = segs[k, e, 0] - ps[0], segs[k, e, 1] - ps[1], segs[k, e, 2] - ps[2]
-            along = rx * u[0] + ry * u[1] + rz * u[2]
-            px, py, pz = rx - along * u[0], ry - along * u[1], rz - along * u[2]
-            r = math.sqrt(px * px + py * py + pz * pz)
-            rho = r if r > rho else rho
-        lips[k] = l_phi * rho
+        r_lo[k] = r_min + seg_radius[k]
+        r_hi[k] = r_max + seg_radius[k]
+    cells = np.empty((16, 2), dtype=np.int64)
+    cells, n = _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells)
     fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
     step = TWO_PI / fine
-    cells = np.empty((16, 2), dtype=np.int64)
-    scratch = np.empty((8, 2))
-    size = COARSE_BITS + SPLIT_BITS * levels + 3  # the stack, plus the scratch row
-    st_i = np.empty((size, 3), dtype=np.int64)
-    st_ab = np.empty((2, size, 3))
-    total = 0
-    for k in range(n_elem):
-        cells, n = _refine(
-            el, k, lips[k], ew, l1, l2, r_min + seg_radius[k], r_max + seg_radius[k], levels, cells,
-            st_i, st_ab[0], st_ab[1],
-        )  # fmt: skip
-        elem = _grow(elem, total + n)
-        for j in range(n):
-            lo = cells[j, 0]
-            hi = cells[j, 1]
-            elem[total + j, 0] = max(-PI + lo * step, -PI)
-            elem[total + j, 1] = PI if float(hi) == fine else min(-PI + hi * step, PI)
-        scratch, m = intersect(clear, n_clear, elem[total:], n, scratch)
-        clear = _grow(clear, m)
-        n_clear = _copy(scratch, m, clear)
-        total += n
-        off[k + 1] = total
-    return 0, elem[:total], off, clear[:n_clear], n_clear
+    clear = _grow(clear, n)
+    for j in range(n):
+        clear[j, 0] = max(-PI + cells[j, 0] * step, -PI)
+        clear[j, 1] = PI if float(cells[j, 1]) == fine else min(-PI + cells[j, 1] * step, PI)
+    return 0, clear[:n], n
 
 
 @_jit
-def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels):
+def feasible_union(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels,
+                   partner):  # fmt: skip
+    """The arcs of :func:`feasible` without the element sets (:func:`union_clearance`).
+
+    Returns ``(status, iv, counts)``: ``iv`` the joint-limit set, the clearance set and
+    their intersection one after the other, ``counts`` (3,) int64 their counts.
+    """
+    counts = np.zeros(3, dtype=np.int64)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, np.empty((0, 2)), counts
+    per_joint = np.empty((7, JCAP, 2))
+    jc = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, jc, joints)
+    if status == UNREACHABLE:
+        return status, np.empty((0, 2)), counts
+    cst, clear, nc = union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
+                                     partner)  # fmt: skip
+    if cst != 0:
+        return cst, np.empty((0, 2)), counts
+    arcs = np.empty((max(nc, nj) + 2, 2))
+    arcs, na = intersect(clear, nc, joints, nj, arcs)
+    iv = np.empty((nj + nc + na, 2))
+    iv[:nj] = joints[:nj]
+    iv[nj : nj + nc] = clear
+    iv[nj + nc :] = arcs[:na]
+    counts[0], counts[1], counts[2] = nj, nc, na
+    return status, iv, counts
+
+
+@_jit
+def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     """Everything :func:`~elbowroom.safety.feasible.feasible_set` needs, in one call.
 
     Returns ``(status, iv, info)``: ``status`` the IK status at alpha = 0
@@ -854,11 +1237,12 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
     element sets, one after the other; ``info`` (int64) their counts
     ``[nj, nc, na]``, the element offsets into the element part (K + 1) and per
     element a flag (1: empty, 2: full circle, 0: neither). Two arrays instead of
-    seven: each returned array costs numba a boxing.
+    seven: each returned array costs numba a boxing. ``partner``: each element's
+    predicted position, as in :func:`clearance` (``segs`` for none).
     """
     n_elem = segs.shape[0]
     info = np.zeros(3 + 2 * n_elem + 1, dtype=np.int64)
-    if not finite(segs):
+    if not finite(segs) or not finite(partner):
         return BAD_OBSTACLE, np.empty((0, 2)), info
     per_joint = np.empty((7, JCAP, 2))
     counts = np.zeros(7, dtype=np.int64)
@@ -866,7 +1250,9 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
     status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
     if status == UNREACHABLE:
         return status, np.empty((0, 2)), info
-    cst, elem, off, clear, nc = clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels)
+    cst, elem, off, clear, nc = clearance(
+        geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner
+    )
     if cst != 0:
         return cst, np.empty((0, 2)), info
     arcs = np.empty((max(nc, nj) + 2, 2))
@@ -887,3 +1273,99 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
         elif n == 1 and elem[off[k], 0] <= -PI and elem[off[k], 1] >= PI:
             info[4 + n_elem + k] = 2
     return status, iv, info
+
+
+# --------------------------------------------------------------------------- margins
+
+
+@_jit
+def _py_wrap(a):
+    """``arcs._wrap`` (to (-pi, pi]) with Python's float ``%`` (``fmod``, then the
+    divisor's sign), bit for bit."""
+    if -PI < a <= PI:
+        return a
+    x = a + PI
+    w = np.fmod(x, TWO_PI)
+    if w != 0.0:
+        if w < 0.0:
+            w += TWO_PI
+    else:
+        w = 0.0
+    w -= PI
+    return PI if w <= -PI else w
+
+
+@_jit
+def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
+    """The loop of ``ExactMethod._best_margin_angle``: the arm angle of ``alphas`` with
+    the largest smallest margin of ``segs`` (ties: nearest ``alpha_prev``), with the
+    same IK core, key points and segment margin (fastgeom_numba's ``margins``) and
+    Python's tuple comparison of ``(-margin, distance)``, so the same choice. Returns
+    ``(found, alpha)``.
+
+    Two savings that keep the choice: only the margins are computed (``margins``
+    also computes the Euclidean clearances, unused there), and an angle is left as
+    soon as one element's margin is below the best angle's margin (its key is then
+    strictly greater, whatever the other elements give).
+    """
+    q = np.empty(7)
+    found = False
+    best, b0, b1 = 0.0, 0.0, 0.0
+    for i in range(alphas.shape[0]):
+        a = alphas[i]
+        if ik_into(geom, f, a, config, q) == UNREACHABLE:
+            continue
+        pts = key_points(geom, q)
+        ps, pe, pw = pts[0], pts[1], pts[2]
+        margin = np.inf
+        worse = False
+        for k in range(segs.shape[0]):
+            m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0] - 0.0
+            margin = min(margin, m)
+            if found and -margin > b0:
+                worse = True
+                break
+        if worse:
+            continue
+        k0, k1 = -margin, abs(_py_wrap(a - alpha_prev))
+        if not found:
+            take = True
+        elif k0 == b0:
+            take = k1 < b1
+        else:
+            take = k0 < b0
+        if take:
+            found, best, b0, b1 = True, a, k0, k1
+    return found, best
+
+
+@_jit
+def best_margins(geom, f, segs, seg_radius, partner, r_min, r_max, n_report):
+    """``feasible._best_margins``: per element the largest margin over ``n_report``
+    arm angles ``-pi + i 2 pi / n_report`` (with a predicted position: of the smaller
+    of its two margins) and the first angle where it is reached. The margins are
+    fastgeom_numba's ``segment_margin`` (equal to the safety volume's to rounding,
+    ``tests/test_fastgeom.py``). Returns ``(ok, best (K,), where (K,))``."""
+    n_elem = segs.shape[0]
+    best = np.full(n_elem, -np.inf)
+    where = np.zeros(n_elem)
+    ok, ps, pw, _, centre, radius, v0, w0 = _circle(geom, f)
+    if not ok:
+        return False, best, where
+    step = TWO_PI / n_report
+    pe = np.empty(3)
+    for i in range(n_report):
+        a = i * step - PI
+        ca, sa = math.cos(a), math.sin(a)
+        for j in range(3):
+            pe[j] = centre[j] + radius * (ca * v0[j] + sa * w0[j])
+        for k in range(n_elem):
+            m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0]
+            if not _same(segs, partner, k):
+                m2 = segment_margin(ps, pe, pw, partner[k, 0], partner[k, 1], r_min, r_max)[0]
+                m = m2 if m2 < m else m
+            m -= seg_radius[k]
+            if m > best[k]:
+                best[k] = m
+                where[k] = a
+    return True, best, where

@@ -40,6 +40,8 @@ from ..kinematics.robot import MAX_JOINT_SPEED, MIN_JOINT_SPEED, Robot
 from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
     alpha_rate_bound,
+    best_margin_angle,
+    clearance_within_joint_limits,
     exact_target,
     feasible_set,
     joint_limit_arcs_by_joint,
@@ -166,25 +168,27 @@ class ExactMethod(ArmAngleMethod):
         state = filt.state
         alpha_prev, alpha_prev2 = state.y1, state.y2
         radius = ctx.radius  # (K,) capsule radii or None
-        guard, guard_radius = segs, radius
+        ahead = None
         prev = self._prev_segs
         if self.lookahead > 0.0 and prev is not None and prev.shape == segs.shape and segs.size:
             # Also keep clear of where each element will be after `lookahead` seconds
             # at its current velocity: the elbow leaves before the arc closes on it.
+            # Each element stands for both positions (feasible_set's `predicted`: the
+            # same arcs as both passed as elements, in one refinement); a position out
+            # of range is replaced by the current one (which costs nothing).
             ahead = segs + (segs - prev) * (self.lookahead / self.dt)
             # (max over a flat view: the same test as np.all(..., axis=(1, 2)), cheaper)
             near = np.abs(ahead).reshape(ahead.shape[0], 6).max(axis=1) <= self.max_range
-            guard = np.concatenate([segs, ahead[near]])
-            if radius is not None:
-                guard_radius = np.concatenate([radius, radius[near]])
+            if not near.all():
+                ahead[~near] = segs[~near]
         self._prev_segs = segs
         fs = feasible_set(
-            robot, pose, guard, self.safety, cfg, self.joint_margin, self.required_margin,
-            self.arc_tol, radius=guard_radius,
+            robot, pose, segs, self.safety, cfg, self.joint_margin, self.required_margin,
+            self.arc_tol, radius=radius, predicted=ahead,
         )  # fmt: skip
         if (
             fs.arcs.is_empty
-            and (guard is not segs or self.required_margin > 0.0)
+            and (ahead is not None or self.required_margin > 0.0)
             and not (fs.joint_limits.is_empty and not fs.clearance.is_empty)
         ):
             # The buffer (or the predicted positions) leaves nothing within the joint
@@ -210,10 +214,7 @@ class ExactMethod(ArmAngleMethod):
             # The task leaves the joint limits: keep clear of people first. Joints that
             # are out of limits at every arm angle (e.g. A4, which alpha does not move)
             # are dropped; the others still bound the arm angle where they can.
-            arcs = fs.clearance
-            for joint_arcs in joint_limit_arcs_by_joint(robot, pose, cfg, self.joint_margin):
-                if not joint_arcs.is_empty and not arcs.intersect(joint_arcs).is_empty:
-                    arcs = arcs.intersect(joint_arcs)
+            arcs = clearance_within_joint_limits(robot, pose, cfg, self.joint_margin, fs.clearance)
             flags.append("joint_limits_ignored")
         usable = not arcs.is_empty  # something to steer to (collision-free)
         feasible = not fs.arcs.is_empty  # collision-free and within every joint limit
@@ -364,18 +365,26 @@ class ExactMethod(ArmAngleMethod):
         fast = _fastgeom.get_backend("auto")
         geom, sv = self.robot.geometry, self.safety
         total = arcs.measure
-        best, best_key = None, None
+        grid = []
         for lo, hi in arcs.arcs:
             n = max(2, math.ceil(BEST_MARGIN_GRID * (hi - lo) / total) + 1)
             edge = min(self.arc_tol, 0.25 * (hi - lo))
-            for a in np.linspace(lo + edge, hi - edge, n).tolist():
-                q, status = fast.ik(geom, flange, a, self.config)
-                if status == _k.IKStatus.UNREACHABLE:
-                    continue
-                margin, _ = fast.margins(geom, q, segs, sv.r_min, sv.r_max)
-                key = (-margin, abs(wrap_angle(a - alpha_prev)))
-                if best_key is None or key < best_key:
-                    best, best_key = a, key
+            grid.append(np.linspace(lo + edge, hi - edge, n))
+        alphas = np.concatenate(grid)
+        if fast.name == "numba":  # the same loop compiled (safety.feasible), same choice
+            best = best_margin_angle(geom, flange, self.config, alphas, alpha_prev, segs,
+                                     sv.r_min, sv.r_max)  # fmt: skip
+            if best is not NotImplemented:
+                return alpha_prev if best is None else best
+        best, best_key = None, None
+        for a in alphas.tolist():
+            q, status = fast.ik(geom, flange, a, self.config)
+            if status == _k.IKStatus.UNREACHABLE:
+                continue
+            margin, _ = fast.margins(geom, q, segs, sv.r_min, sv.r_max)
+            key = (-margin, abs(wrap_angle(a - alpha_prev)))
+            if best_key is None or key < best_key:
+                best, best_key = a, key
         return alpha_prev if best is None else best
 
     def _escape_way(self, pose, arcs, alpha_prev, offset, start):

@@ -1,7 +1,7 @@
 r"""Feasible arm-angle sets: joint-limit arcs and certified clearance arcs combined.
 
-Size: about 440 lines: :func:`feasible_set` and its result type with lazily
-computed diagnostics, and the exact method's target rule. The two factors are
+Size: about 620 lines: :func:`feasible_set` and its result type with lazily
+computed diagnostics, the exact method's target rule and its compiled helpers. The two factors are
 computed in :mod:`~elbowroom.safety.joint_limits` (exact, closed form) and
 :mod:`~elbowroom.safety.clearance` (certified to ``tol``); their public names are
 re-exported here, where callers have always imported them.
@@ -26,6 +26,28 @@ reference's finest grid, labels the same leaves by the same midpoints and so
 returns the same intervals up to the last-bit rounding of sin/cos
 (``tests/test_fastarcs.py``).
 
+Predicted positions
+-------------------
+``feasible_set(..., predicted=...)`` lets one element stand for its current position
+:math:`A` and its predicted one :math:`B` (same radius). The margin of the union
+:math:`A \cup B` is the smaller of the two margins (a distance to a union is the
+minimum of the distances), so its indicator is :math:`\min(\Phi_A, \Phi_B)`
+(:mod:`~elbowroom.safety.clearance`) and its feasible set is
+:math:`\{\Phi_A \ge 0\} \cap \{\Phi_B \ge 0\}`. A lower bound of the minimum
+over a cell is the minimum of the two lower bounds (:math:`\Phi_A - L_A h`,
+:math:`\Phi_B - L_B h`, each with its own :math:`L = L_\phi \rho_{max}`), so
+certifying the union cell by cell is conservative exactly where certifying each
+position is: a cell is certified feasible when both positions are, infeasible when
+either is. The compiled branch and bound (``_kernels.fastarcs._refine``) keeps the six
+terms (three solids per position) in one mask and takes for each position the
+decision that position's own refinement would take at that cell, so a finest leaf
+is feasible iff it is for both: the intersection of the two certified sets, with the
+same guarantee (every misclassified angle within ``tol / 2`` of a true boundary of
+one of the two). It saves the refinement of one position's boundary wherever the
+other is certified infeasible. ``tests/test_feasible.py`` checks the result against
+the two positions passed separately and against dense sampling of the margin with
+:class:`~elbowroom.safety.volume.SafetyVolume`.
+
 References
 ----------
 .. [1] Shimizu, M. et al. (2008). Analytical inverse kinematic computation for
@@ -41,7 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import finite_scalar, positive_scalar
+from .._checks import finite_scalar, numeric_array, positive_scalar
 from .._kernels import BACKENDS
 from ..errors import InputError
 from ..kinematics import closed_form as _k
@@ -90,6 +112,7 @@ from .joint_limits import (  # noqa: F401
     _joint_sinusoids,
     _superlevel,
     alpha_rate_bound,
+    clearance_within_joint_limits,
     joint_limit_arcs,
     joint_limit_arcs_by_joint,
     joint_sinusoids,
@@ -102,7 +125,9 @@ __all__ = [
     "FeasibleResult",
     "JointSinusoids",
     "alpha_rate_bound",
+    "best_margin_angle",
     "clearance_arcs",
+    "clearance_within_joint_limits",
     "element_clearance_arcs",
     "exact_target",
     "feasible_set",
@@ -164,9 +189,11 @@ class FeasibleResult:
         (built when first read on the compiled path).
     blocked : ndarray of bool, shape (K,)
         Element k alone leaves no feasible angle (at the wrist, the tool or the
-        shoulder, where alpha cannot help).
+        shoulder, where alpha cannot help). On the compiled path built with
+        ``element_arcs`` when first read (also through ``reason`` or ``offending``).
     binding : ndarray of bool, shape (K,)
-        Element k removes some angles (its arcs are not the full circle).
+        Element k removes some angles (its arcs are not the full circle); as
+        ``blocked``.
     best_margin, best_alpha : ndarray, shape (K,)
         The largest safety margin of element k over arm angles and where, m and
         rad: maximum over a grid of 128 angles (informational; a lower bound).
@@ -187,12 +214,12 @@ class FeasibleResult:
     clearance: ArcSet
     joint_limits: ArcSet
     element_arcs: tuple[ArcSet, ...] = _LazyField()  # type: ignore[assignment]
-    blocked: np.ndarray
-    binding: np.ndarray
+    blocked: np.ndarray = _LazyField()  # type: ignore[assignment]
+    binding: np.ndarray = _LazyField()  # type: ignore[assignment]
     best_margin: np.ndarray = _LazyField()  # type: ignore[assignment]
     best_alpha: np.ndarray = _LazyField()  # type: ignore[assignment]
     offending: int = _LazyField()  # type: ignore[assignment]
-    reason: str
+    reason: str = _LazyField()  # type: ignore[assignment]
 
     @property
     def feasible(self) -> bool:
@@ -212,6 +239,7 @@ def feasible_set(
     *,
     backend: str = "auto",
     radius=None,
+    predicted=None,
 ) -> FeasibleResult:
     """Arm angles that keep every obstacle element clear and every joint within limits.
 
@@ -235,6 +263,16 @@ def feasible_set(
         Compiled or reference code (module docstring, "Backends"); the same arcs.
     radius : array, shape (K,), optional
         Per-element radii, m (capsules and spheres, :func:`clearance_arcs`).
+    predicted : array, shape (K, 2, 3) or (K, 3), optional
+        Where each element will be (e.g. after a look-ahead time at its current
+        velocity), base frame, m, same shape as ``obstacles``, same radii. Element
+        k then stands for both positions: its arcs (``element_arcs[k]``) are the
+        arm angles at which both keep the margin, which is the intersection of the
+        two positions' certified arcs (module docstring, "Predicted positions"); a row equal to
+        the element's own costs nothing. The result is the one of both positions
+        passed as 2K elements, up to the per-element diagnostics (K of them, each
+        over both positions) and a zero-width arc where one position's certified
+        set ends exactly where the other's begins.
 
     Returns
     -------
@@ -244,6 +282,8 @@ def feasible_set(
     ------
     UnreachableError
         If the pose is out of reach.
+    InputError
+        ``predicted: ...`` if it is not of the obstacles' shape or not finite.
     """
     fa = _kernels(backend)
     if fa is not None:
@@ -252,25 +292,58 @@ def feasible_set(
         )
         margin = positive_scalar(joint_margin, "joint_margin", allow_zero=True)
         rad = as_radius(radius, segs.shape[0])
+        ahead = _as_predicted(predicted, segs, check_finite=False)  # the kernel checks
         if _levels(res) <= _MAX_FAST_LEVELS:
-            return _fast_feasible(fa, robot, flange, config, safety, segs, margin, req, res, rad)
+            return _fast_feasible(
+                fa, robot, flange, config, safety, segs, margin, req, res, rad, ahead
+            )
     pose, config, segs, required, tol = _prepare_clearance(
         robot, pose, config, safety, obstacles, required, tol
     )
     rad = as_radius(radius, segs.shape[0])
+    ahead = _as_predicted(predicted, segs)
     joint_margin = positive_scalar(joint_margin, "joint_margin", allow_zero=True)
     joints = ArcSet.full()
     for arcs in _joint_arcs(robot, _joint_sinusoids(robot, pose, config), joint_margin):
         joints = joints.intersect(arcs)
     elements = tuple(_element_arcs(robot, pose, safety, segs, required, tol, rad))
+    if ahead is not None:  # the reference of the union: both positions, intersected
+        later = _element_arcs(robot, pose, safety, ahead, required, tol, rad)
+        elements = tuple(a.intersect(b) for a, b in zip(elements, later, strict=True))
     clear = ArcSet.full()
     for arcs in elements:
         clear = clear.intersect(arcs)
     flange = robot._flange(pose)
     return _result(
         robot.geometry, flange, safety, segs, clear.intersect(joints), clear, joints, elements,
-        radius=rad,
+        radius=rad, predicted=ahead,
     )  # fmt: skip
+
+
+def _as_predicted(predicted, segs: np.ndarray, check_finite: bool = True) -> np.ndarray | None:
+    """``predicted`` as C-contiguous float64 segments of ``segs``' shape, or None
+    (``check_finite=False``: the compiled kernel checks them, InputError from its status)."""
+    if predicted is None:
+        return None
+    if (
+        not check_finite
+        and type(predicted) is np.ndarray
+        and predicted.dtype == np.float64
+        and predicted.shape == segs.shape
+        and predicted.flags.c_contiguous
+    ):
+        return predicted
+    arr = numeric_array(predicted, "predicted")
+    if arr.ndim == 2 and arr.shape[1:] == (3,):
+        arr = np.repeat(arr[:, None, :], 2, axis=1)
+    if arr.shape != segs.shape:
+        raise InputError(
+            f"predicted: expected the obstacles' shape {segs.shape} (or (K, 3) points), "
+            f"got {np.shape(predicted)}"
+        )
+    if not np.isfinite(arr).all():
+        raise InputError("predicted: expected finite coordinates, got NaN or Inf")
+    return np.ascontiguousarray(arr, dtype=np.float64)
 
 
 def _limits(robot, margin: float) -> tuple[np.ndarray, np.ndarray]:
@@ -295,32 +368,99 @@ _LIMITS_KEPT = 16
 _LIMITS: dict = {}
 
 
-def _fast_feasible(fa, robot, flange, config, safety, segs, margin, required, tol, radius=None):
+def _fast_feasible(
+    fa, robot, flange, config, safety, segs, margin, required, tol, radius=None, predicted=None
+):
+    """:func:`feasible_set` on the compiled path: the arcs from one branch and bound over
+    all elements (``fastarcs.union_clearance``), the per-element sets and flags from
+    ``fastarcs.clearance`` only when read (also through ``reason`` or ``offending`` of
+    an infeasible result)."""
     lo, hi = _limits(robot, margin)
-    status, iv, info = fa.feasible(
-        robot.geometry, flange, config, lo, hi, segs, _zero_radius(segs, radius),
-        safety.r_min + required, safety.r_max + required, _l_phi(robot, safety), _levels(tol),
+    # Copies (the caller may reuse its arrays), shared by the lazy diagnostics.
+    flange, segs = flange.copy(), segs.copy()
+    rad = np.zeros(segs.shape[0]) if radius is None else np.array(radius, dtype=np.float64)
+    ahead = segs if predicted is None else predicted.copy()
+    args = (
+        robot.geometry, flange, segs, rad, safety.r_min + required, safety.r_max + required,
+        _l_phi(robot, safety), _levels(tol), ahead,
     )  # fmt: skip
+    status, iv, counts = fa.feasible_union(*args[:2], config, lo, hi, *args[2:])
     if status == _k.IKStatus.UNREACHABLE:
         raise _unreachable(flange)
-    n_elem = segs.shape[0]
-    nj, nc, na = info[:3].tolist()
-    off, flags = info[3 : n_elem + 4], info[n_elem + 4 :]
-    e0 = nj + nc + na
-    elements = _Deferred(lambda: tuple(_split(iv[e0:], off.tolist())))
-    return _result(
-        robot.geometry, flange, safety, segs, _arcset(iv[nj + nc : e0]), _arcset(iv[nj : nj + nc]),
-        _arcset(iv[:nj]), elements, flags == 1, flags != 2, radius,
+    if status == fa.BAD_OBSTACLE:  # the obstacles were checked: the prediction is not finite
+        raise InputError("predicted: expected finite coordinates, got NaN or Inf")
+    nj, nc, _ = counts.tolist()
+    arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
+    per = _PerElement(fa, args)
+    if not _WARM:  # the first call of the process: compile (or load) the lazy kernels too,
+        _WARM.append(True)  # outside the control loop (control/warmup.py runs this first)
+        per.elements()
+        fa.element_flags(*args)
+        one = np.zeros((1, 2, 3))  # (also where this call has no element)
+        fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
+        fa.best_margin_angle(robot.geometry, flange, config, np.zeros(1), 0.0, one, 0.1, 0.2)
+        fa.joint_cut(robot.geometry, flange, config, lo, hi, np.array([[-1.0, 1.0]]), 1)
+    elements, blocked, binding = (
+        _Deferred(per.elements), _Deferred(per.blocked), _Deferred(per.binding)
     )  # fmt: skip
+    return _result(
+        robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
+        blocked, binding, None if radius is None else rad, None if predicted is None else ahead,
+        fa, copied=True,
+    )  # fmt: skip
+
+
+#: Set by the first compiled :func:`feasible_set` of the process (:func:`_fast_feasible`).
+_WARM: list = []
+
+
+class _PerElement:
+    """Per-element sets and flags of a compiled result, computed once on first request
+    (``fastarcs.clearance`` with the arguments of the result's branch and bound, whose
+    arrays are the result's own copies). The flags alone (``blocked``, ``binding``:
+    what ``reason`` and ``offending`` need) come from ``fastarcs.element_flags``, which
+    stops each element's search once its set is known to be neither empty nor full."""
+
+    __slots__ = ("args", "done", "fa", "flags")
+
+    def __init__(self, fa, args) -> None:
+        self.fa = fa
+        self.args = args
+        self.done = None
+        self.flags = None
+
+    def elements(self) -> tuple[ArcSet, ...]:
+        if self.done is None:
+            _, elem, off, _, _ = self.fa.clearance(*self.args)
+            self.done = tuple(_split(elem, off.tolist()))
+        return self.done
+
+    def _flags(self) -> np.ndarray:
+        if self.flags is None:
+            if self.done is not None:
+                self.flags = np.array(
+                    [1 if a.is_empty else 2 if a.is_full else 0 for a in self.done], dtype=np.int64
+                )
+            else:
+                self.flags = self.fa.element_flags(*self.args)[1]
+        return self.flags
+
+    def blocked(self) -> np.ndarray:
+        return self._flags() == 1
+
+    def binding(self) -> np.ndarray:
+        return self._flags() != 2
 
 
 def _result(
     geometry, flange, safety, segs, arcs, clear, joints, elements, blocked=None, binding=None,
-    radius=None,
+    radius=None, predicted=None, fa=None, copied=False,
 ) -> FeasibleResult:  # fmt: skip
     """FeasibleResult with its diagnostics (best margins and the offender on first read).
 
-    ``elements`` may be deferred when ``blocked`` and ``binding`` are given.
+    ``elements``, ``blocked`` and ``binding`` may be deferred (:class:`_Deferred`)
+    when ``blocked`` and ``binding`` are given. ``copied``: the arrays are already
+    the result's own (else copied here).
     """
     if blocked is None:
         blocked = np.array([a.is_empty for a in elements], dtype=bool)
@@ -329,23 +469,54 @@ def _result(
         reason = "feasible"
     elif joints.is_empty:
         reason = "joint_limits"
-    elif blocked.any():
-        reason = "obstacle"
-    elif clear.is_empty:
-        reason = "obstacles"
-    else:
-        reason = "combined"
+    else:  # the blocked elements decide (computed when first read on the compiled path)
+        reason = _Deferred(lambda: _reason(result))
 
-    diag = _Diagnostics(  # arrays may be reused
-        geometry, flange.copy(), safety, segs.copy(), None if radius is None else radius.copy()
-    )
+    if not copied:  # the caller's arrays may be reused
+        flange, segs = flange.copy(), segs.copy()
+        radius = None if radius is None else radius.copy()
+        predicted = None if predicted is None else predicted.copy()
+    diag = _Diagnostics(geometry, flange, safety, segs, radius, predicted, fa)
     result = FeasibleResult(
         arcs, clear, joints, elements, blocked, binding,
         _Deferred(diag.margin), _Deferred(diag.alpha),
-        _Deferred(lambda: _offending(result)) if reason in ("obstacle", "obstacles") else -1,
+        -1 if isinstance(reason, str) else _Deferred(lambda: _offending(result, diag)),
         reason,
     )  # fmt: skip
     return result
+
+
+def best_margin_angle(geometry, flange, config, alphas, alpha_prev, segs, r_min, r_max):
+    """The compiled loop of the exact method's best-margin fallback, or NotImplemented.
+
+    The angle of ``alphas`` (float64 (n,), rad) with the largest smallest margin of
+    ``segs`` ((K, 2, 3) float64, m) against the safety volume ``(r_min, r_max)`` at the
+    IK of ``flange`` (4, 4) in ``config``; ties: nearest ``alpha_prev``; None if every
+    angle is unreachable (``fastarcs.best_margin_angle``: the same IK and margin
+    kernels and comparisons as the Python loop of
+    ``ExactMethod._best_margin_angle``, so the same angle). NotImplemented without
+    numba (the caller's loop then runs).
+    """
+    fa = _kernels("auto")
+    if fa is None:
+        return NotImplemented
+    # (C-contiguous, writeable float64: the one signature compiled at the warm-up)
+    req = ("C", "W")
+    found, alpha = fa.best_margin_angle(
+        geometry, np.require(flange, np.float64, req), int(config),
+        np.require(alphas, np.float64, req), float(alpha_prev),
+        np.require(segs, np.float64, req), float(r_min), float(r_max),
+    )  # fmt: skip
+    return alpha if found else None
+
+
+def _reason(res: FeasibleResult) -> str:
+    """:attr:`FeasibleResult.reason` of an empty result within the joint limits."""
+    if res.blocked.any():
+        return "obstacle"
+    if res.clearance.is_empty:
+        return "obstacles"
+    return "combined"
 
 
 class _Diagnostics:
@@ -365,28 +536,57 @@ class _Diagnostics:
     def margin(self) -> np.ndarray:
         return self._get()[0]
 
+    def margin_of(self, idx: np.ndarray) -> np.ndarray:
+        """The best margins of the elements ``idx`` (each element's alone: the same
+        values as in the full array)."""
+        if self.best is not None:
+            return self.best[0][idx]
+        geometry, flange, safety, segs, radius, predicted, fa = self.args
+        return _best_margins(
+            geometry, flange, safety, np.ascontiguousarray(segs[idx]),
+            None if radius is None else np.ascontiguousarray(radius[idx]),
+            None if predicted is None else np.ascontiguousarray(predicted[idx]), fa,
+        )[0]  # fmt: skip
+
     def alpha(self) -> np.ndarray:
         return self._get()[1]
 
 
-def _offending(res: FeasibleResult) -> int:
-    """The offending element of an infeasible result (FeasibleResult.offending)."""
-    if res.reason == "obstacle":
-        blocked = res.blocked
-        return int(np.flatnonzero(blocked)[np.argmin(res.best_margin[blocked])])
-    return int(np.argmin(np.where(res.binding, res.best_margin, np.inf)))
+def _offending(res: FeasibleResult, diag: _Diagnostics) -> int:
+    """The offending element of an infeasible result (FeasibleResult.offending): the
+    best margins of the candidates only (the blocked or the binding elements), unless
+    all are known already."""
+    if res.reason == "combined":
+        return -1
+    cand = np.flatnonzero(res.blocked if res.reason == "obstacle" else res.binding)
+    if cand.size == 0:  # (no binding element: argmin over all-inf margins)
+        return 0
+    return int(cand[np.argmin(diag.margin_of(cand))])
 
 
-def _best_margins(geometry, flange, safety, segs, radius=None):
-    """Largest safety margin of each element over a grid of arm angles (K,), and where."""
+def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None, fa=None):
+    """Largest safety margin of each element over a grid of arm angles (K,), and where
+    (with ``predicted``: of the smaller of its two positions' margins); with ``fa``
+    (the compiled path) ``fastarcs.best_margins``, equal to rounding."""
     if segs.shape[0] == 0:
         return np.empty(0), np.empty(0)
+    if fa is not None:
+        ok, best, where = fa.best_margins(
+            geometry, flange, segs, _zero_radius(segs, radius),
+            segs if predicted is None else predicted, safety.r_min, safety.r_max, _N_REPORT,
+        )  # fmt: skip
+        if not ok:
+            raise _unreachable(flange)
+        return best, where
     circle = _flange_circle(geometry, flange)
     alpha = np.linspace(-math.pi, math.pi, _N_REPORT, endpoint=False)
     elbow = circle.elbow(alpha)
-    res = safety.segment_margin(circle.shoulder, elbow, circle.wrist, segs[None], radius)
-    best = np.argmax(res.margin, axis=0)
-    return res.margin[best, np.arange(segs.shape[0])], alpha[best]
+    margin = safety.segment_margin(circle.shoulder, elbow, circle.wrist, segs[None], radius).margin
+    if predicted is not None:
+        later = safety.segment_margin(circle.shoulder, elbow, circle.wrist, predicted[None], radius)
+        margin = np.minimum(margin, later.margin)
+    best = np.argmax(margin, axis=0)
+    return margin[best, np.arange(segs.shape[0])], alpha[best]
 
 
 def exact_target(fset: ArcSet, alpha_f: float, preferred: float) -> tuple[float, bool]:
