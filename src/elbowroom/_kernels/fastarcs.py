@@ -719,6 +719,22 @@ def _dot3(a, b):
 
 
 @_jit
+def _append_cell(cells, n, lo, hi):
+    """Append the finest-level cell range [lo, hi) to ``cells[:n]`` (merged with the last
+    range where they touch; the array doubled when full); the array and the new n."""
+    if n > 0 and cells[n - 1, 1] == lo:
+        cells[n - 1, 1] = hi
+        return cells, n
+    if n >= cells.shape[0]:
+        grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
+        grown[:n] = cells[:n]
+        cells = grown
+    cells[n, 0] = lo
+    cells[n, 1] = hi
+    return cells, n + 1
+
+
+@_jit
 def _refine(
     el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b, stop
 ):
@@ -820,18 +836,7 @@ def _refine(
                 continue
         if good:
             shift = depth_max - d
-            lo = i << shift
-            hi = (i + 1) << shift
-            if n > 0 and cells[n - 1, 1] == lo:
-                cells[n - 1, 1] = hi
-            else:
-                if n >= cells.shape[0]:
-                    grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
-                    grown[:n] = cells[:n]
-                    cells = grown
-                cells[n, 0] = lo
-                cells[n, 1] = hi
-                n += 1
+            cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
     return cells, n, any_bad
 
 
@@ -1146,18 +1151,7 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                 continue
         if good:
             shift = depth_max - d
-            lo = i << shift
-            hi = (i + 1) << shift
-            if n > 0 and cells[n - 1, 1] == lo:
-                cells[n - 1, 1] = hi
-            else:
-                if n >= cells.shape[0]:
-                    grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
-                    grown[:n] = cells[:n]
-                    cells = grown
-                cells[n, 0] = lo
-                cells[n, 1] = hi
-                n += 1
+            cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
     return cells, n
 
 
