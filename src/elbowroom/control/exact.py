@@ -94,6 +94,7 @@ ACCEL_PLAN_FRACTION = 0.5
 #: A closing arc end moving more than this many rate-limited steps in one step has
 #: jumped (arcs split or merged), not moved: its speed is not used for the plan.
 ARC_END_JUMP = 3.0
+FORESEE_STEPS = 8
 
 
 class ExactMethod(ArmAngleMethod):
@@ -149,6 +150,8 @@ class ExactMethod(ArmAngleMethod):
 
     def reset(self) -> None:
         self._prev_segs: np.ndarray | None = None
+        self._prev_segs2: np.ndarray | None = None
+        self._prev_segs3: np.ndarray | None = None
         #: The last step's arc-end bounds (lower, upper) on the unwrapped arm angle.
         self._prev_bounds: tuple[float, float] | None = None
         #: The last command (set by the avoider), the preview's starting point.
@@ -177,6 +180,7 @@ class ExactMethod(ArmAngleMethod):
             guard = np.concatenate([segs, ahead[near]])
             if radius is not None:
                 guard_radius = np.concatenate([radius, radius[near]])
+        self._prev_segs2 = prev
         self._prev_segs = segs
         fs = feasible_set(
             robot, pose, guard, self.safety, cfg, self.joint_margin, self.required_margin,
@@ -280,6 +284,8 @@ class ExactMethod(ArmAngleMethod):
         step = min(max(y_c - alpha_prev, -lim), lim)
         if self.plan_acceleration:
             step = self._plan_step(pose, alpha_prev, alpha_prev2, step, lower, upper, lim)
+            if FORESEE_STEPS:
+                step = self._foresee(ctx, alpha_prev, alpha_prev2, step, lim)
         if math.isfinite(self.max_alpha_accel):
             prev_step = alpha_prev - alpha_prev2
             dv = self.max_alpha_accel * self.dt * self.dt
@@ -357,6 +363,51 @@ class ExactMethod(ArmAngleMethod):
         step = min(max(step, lo), hi)
         step = min(max(step, -lim), lim)
         return min(max(step, prev_step - dv), prev_step + dv)
+
+    def _foresee(self, ctx, alpha_prev, alpha_prev2, step, lim):
+        """The step of the candidate arm-angle motion with the fewest predicted negative
+        margins over the next FORESEE_STEPS samples (obstacles extrapolated with their
+        observed velocity and acceleration; ties: the planned ``step``)."""
+        segs, prev, prev2 = ctx.segments, self._prev_segs2, None
+        # (self._prev_segs is already this step's segs; _prev_segs2 the last step's)
+        prev = self._prev_segs2
+        prev2 = self._prev_segs3
+        self._prev_segs3 = prev
+        if prev is None or prev.shape != segs.shape or not segs.size:
+            return step
+        acc = _bound(self._accel_robot, ctx.pose, alpha_prev, self.config)
+        if not math.isfinite(acc) or acc <= 0.0:
+            return step
+        dv = ACCEL_PLAN_FRACTION * acc * self.dt * self.dt
+        vel = segs - prev
+        accel = (segs - 2.0 * prev + prev2) if prev2 is not None and prev2.shape == segs.shape else 0.0 * segs
+        fast = _fastgeom.get_backend("auto")
+        geom, sv, cfg, flange, radius = self.robot.geometry, self.safety, self.config, ctx.flange, ctx.radius
+        horizon = [segs + vel * h + accel * (0.5 * h * h) for h in range(1, FORESEE_STEPS + 1)]
+        prev_step = alpha_prev - alpha_prev2
+
+        def score(first, gain):
+            a, s, neg, worst = alpha_prev, first, 0, math.inf
+            for h, obst in enumerate(horizon):
+                a += s
+                q, st = fast.ik(geom, flange, a, cfg)
+                if st == _k.IKStatus.UNREACHABLE:
+                    return (FORESEE_STEPS + 1, math.inf)
+                m, _ = fast.margins(geom, q, obst, sv.r_min, sv.r_max, radius)
+                neg += m < 0.0
+                worst = min(worst, m)
+                s = min(max(s + gain * dv, -lim), lim)
+            return (neg, -worst)
+
+        best, best_key = step, score(step, 0.0)
+        if best_key[0] == 0:
+            return step
+        for c in (-1.0, -0.5, 0.0, 0.5, 1.0):
+            first = min(max(prev_step + c * dv, -lim), lim)
+            key = score(first, c)
+            if key < best_key:
+                best, best_key = first, key
+        return best
 
     def _best_margin_angle(self, flange, segs, arcs, alpha_prev):
         """The arm angle in ``arcs`` with the largest smallest margin of ``segs``
