@@ -19,8 +19,15 @@ from hypothesis import strategies as st
 
 from elbowroom import Avoider, Robot, SafetyVolume, paper_experiment, run
 from elbowroom.control.accel_guard import ACCEL_FRACTION, AccelGuard
-from elbowroom.control.exact import ACCEL_PLAN_FRACTION, ExactMethod, _brake_step
+from elbowroom.control.exact import (
+    ACCEL_PLAN_FRACTION,
+    FORESEE_STEPS,
+    ExactMethod,
+    _brake_step,
+    _component_bounds,
+)
 from elbowroom.control.hardware import limit_excess
+from elbowroom.control.method import StepContext
 from elbowroom.errors import ConfigError, InputError
 from elbowroom.experiments.randomized import (
     DEFAULT_DT,
@@ -29,6 +36,7 @@ from elbowroom.experiments.randomized import (
     scenario_seed,
 )
 from elbowroom.experiments.simulation import RunRecord, command_derivatives
+from elbowroom.safety.arcs import TWO_PI, ArcSet
 from elbowroom.safety.feasible import alpha_rate_bound
 
 ROBOT = Robot.iiwa7()
@@ -48,6 +56,11 @@ EXACT = 1e-12
 #: Worst margin (m) of the fast sweeping obstacle with the exact method's acceleration
 #: plan: measured -0.025 m with it, -0.131 m without (the guard alone).
 SWEEP_WORST = -0.06
+#: An obstacle accelerating towards the elbow from rest (m/s^2) and the worst margins
+#: (m) with and without the foresight: measured -0.0025 m (1 negative sample) with it,
+#: -0.173 m (7) without.
+FORESIGHT_ACCEL = 0.8
+FORESIGHT_WORST = -0.05
 #: Samples of the hindsight bound's test scenario (scenario 3 of the evaluation, 3.6 s).
 BOUND_SAMPLES = 60
 
@@ -366,3 +379,67 @@ def test_hindsight_bound_of_the_price():
     assert speed < still  # this scenario needs the arm angle to move
     speed1, accel1 = hindsight_shares(sc)
     assert speed1 == speed and speed <= accel1 <= still
+
+
+def test_component_bounds_hand_computed():
+    """The joint-limit arc around an angle as unwrapped bounds: a plain arc, one through
+    pi seen from either side, and the degenerate cases (outside, full circle)."""
+    assert _component_bounds(ArcSet([(-1.0, 0.5)]), 0.0) == (-1.0, 0.5)
+    through = ArcSet([(2.5, np.pi), (-np.pi, -2.5)])  # 2.5 .. 2 pi - 2.5 through pi
+    lo, hi = _component_bounds(through, 3.0)
+    assert lo == pytest.approx(2.5, abs=EXACT) and hi == pytest.approx(TWO_PI - 2.5, abs=EXACT)
+    lo, hi = _component_bounds(through, -3.0)
+    assert lo == pytest.approx(2.5 - TWO_PI, abs=EXACT) and hi == pytest.approx(-2.5, abs=EXACT)
+    assert _component_bounds(ArcSet([(-1.0, 0.5)]), 2.0) == (-np.inf, np.inf)
+    assert _component_bounds(ArcSet.full(), 0.3) == (-np.inf, np.inf)
+
+
+def _approach(acc, steps, monkeypatch):
+    """Margins and results of the exact method with the stage while one point
+    accelerates from rest towards the elbow (0.7 m away along the arm plane's normal)."""
+    import elbowroom.control.exact as exact
+
+    monkeypatch.setattr(exact, "FORESEE_STEPS", steps)
+    q0 = ROBOT.ik(POSE, 0.0).q
+    ps, pe, pw, _ = ROBOT.key_points(q0)
+    n = np.cross(pe - ps, pw - pe)
+    n /= np.linalg.norm(n)
+    av = Avoider(ROBOT, DT, 5.0, SV, "exact")
+    out = [av.step(POSE, (pe + (0.7 - 0.5 * acc * (i * DT) ** 2) * n)[None]) for i in range(60)]
+    _within([r.q for r in out], DT, skip=[i for i, r in enumerate(out)
+                                           if "hardware_fallback" in r.flags])  # fmt: skip
+    return np.array([r.margin for r in out]), out
+
+
+def test_foresight_leaves_an_accelerating_obstacle_earlier(monkeypatch):
+    """An obstacle that accelerates towards the elbow: its observed acceleration tells
+    the foresight it will arrive sooner than its velocity says; the elbow leaves
+    earlier (flag "foreseen"), within every limit. Without the foresight (horizon 0)
+    the margin falls far lower."""
+    seen, res = _approach(FORESIGHT_ACCEL, FORESEE_STEPS, monkeypatch)
+    blind, res0 = _approach(FORESIGHT_ACCEL, 0, monkeypatch)
+    assert seen.min() > FORESIGHT_WORST > blind.min()
+    assert np.sum(seen < 0.0) < np.sum(blind < 0.0)
+    assert any("foreseen" in r.flags for r in res)
+    assert not any("foreseen" in r.flags for r in res0)
+
+
+def test_foresight_stays_inside_the_joint_limit_arc():
+    """An obstacle closing on the elbow at rest: the foresight moves it away, unless the
+    joint-limit arc it is in leaves no room (then the planned step stands)."""
+    m = _exact_method(True)
+    flange = ROBOT._flange(POSE)
+    q0 = ROBOT.ik(POSE, 0.0).q
+    ps, pe, pw, _ = ROBOT.key_points(q0)
+    n = np.cross(pe - ps, pw - pe)
+    n /= np.linalg.norm(n)
+    frames = [(pe + d * n)[None, None].repeat(2, axis=1) for d in (0.40, 0.34, 0.28)]
+    ctx = StepContext(POSE, flange, frames[2], False, None, None, [])
+    lim = 0.05
+    free = []
+    for within in ((-np.inf, np.inf), (-1e-12, 1e-12)):
+        m.reset()
+        m._prev_segs3, m._prev_segs2, m._last_step = frames[0], frames[1], 0.0
+        free.append(m._foresee(ctx, 0.0, 0.0, 0.0, lim, within))
+    assert free[0] != 0.0 and abs(free[0]) <= lim  # moves away
+    assert free[1] == 0.0  # no room inside the joint-limit arc: the planned step

@@ -65,7 +65,7 @@ class StepResult:
         real controller would stop), ``"bad_radius"`` (a frame's radii malformed: frame
         dropped), with ``whole_arm`` ``"wrist_contact"``, ``"tool_contact"``, and for the
         exact method ``"infeasible"``, ``"joint_limits_ignored"``, ``"clamped"``,
-        ``"rate_limited"``, ``"escaping"``, ``"previewed"``, ``"bad_preview"``,
+        ``"rate_limited"``, ``"escaping"``, ``"foreseen"``, ``"previewed"``, ``"bad_preview"``,
         ``"margin_unavoidable"`` (no collision-free arm angle within the joint limits: it
         stays within them at the arm angle with the best margin).
     offending : int
