@@ -14,6 +14,12 @@ timed with ``perf_counter_ns`` around their calls, beside ssik's seeded IK
 pose in the same loop. Last, the 1 kHz PyBullet replay's flange tracking of the paper
 experiment's exact commands with and without the stage (``validation.dynamic``).
 
+``--price N``: the price itself on the first N scenarios instead (:func:`price_row`):
+exact with the task preview, without and with the stage: the negative-margin share,
+the samples outside the joint limits, with the stage the samples with a joint at a
+position limit (the stage clips a command beyond it: the flange then leaves the task's
+pose) and the flange tracking error, so that a lower share bought off the pose shows.
+
 ``--bound N``: the price's measured bound on the first N scenarios instead
 (:func:`hindsight_shares`): the fewest negative-margin samples of any arm-angle path
 in hindsight (the whole future known) on a grid, with the joint speed limits alone
@@ -137,6 +143,60 @@ def hindsight_shares(scenario, grid=BOUND_GRID, accel_scale=1.0):
     return out[0], out[1]
 
 
+#: A joint this close to a position limit (rad) counts as held there by the stage.
+AT_LIMIT = 1e-4
+#: Flange tracking error (m) above which a sample counts as off the task's pose here.
+OFF_POSE = 1e-3
+
+
+def price_row(scenario, hardware_stage):
+    """Counts of one exact run (preview) of ``scenario``: dict with ``negative``,
+    ``outside`` (joint limits), ``at_limit`` (a joint within AT_LIMIT of a limit),
+    ``off_pose`` (tracking above OFF_POSE) samples and the tracking errors (N,), m."""
+    from elbowroom import run
+
+    rec = run(scenario, "exact", preview=True, hardware_stage=hardware_stage)
+    robot = scenario.robot
+    at = np.any((rec.q - robot.lower < AT_LIMIT) | (robot.upper - rec.q < AT_LIMIT), axis=1)
+    return {
+        "negative": int(np.sum(rec.margin < 0.0)),
+        "outside": int(np.sum(~robot.within_limits(rec.q))),
+        "at_limit": int(np.sum(at)),
+        "off_pose": int(np.sum(rec.tracking_position > OFF_POSE)),
+        "tracking": rec.tracking_position,
+    }
+
+
+def _price(n):
+    from elbowroom.experiments.randomized import (
+        DEFAULT_DT,
+        DEFAULT_SAMPLES,
+        random_scenario,
+        scenario_seed,
+    )
+
+    tot = {False: {}, True: {}}
+    tracks = {False: [], True: []}
+    samples = 0
+    for child in scenario_seed(0).spawn(n):
+        rsc = random_scenario(child, DEFAULT_SAMPLES, DEFAULT_DT)
+        samples += rsc.n_steps
+        for hs in (False, True):
+            row = price_row(rsc, hs)
+            tracks[hs].append(row.pop("tracking"))
+            for k, v in row.items():
+                tot[hs][k] = tot[hs].get(k, 0) + v
+    for hs in (False, True):
+        t = tot[hs]
+        tr = 1e3 * np.concatenate(tracks[hs])
+        print(f"  exact, hardware_stage={hs!s:5s}: negative {100 * t['negative'] / samples:.2f} %,"
+              f" outside the joint limits {100 * t['outside'] / samples:.2f} %, at a limit"
+              f" {t['at_limit']}, off the pose (> {1e3 * OFF_POSE:g} mm) {t['off_pose']},"
+              f" tracking p90 {np.percentile(tr, 90):.2f} mm, max {tr.max():.2f} mm")  # fmt: skip
+    d = 100 * (tot[True]["negative"] - tot[False]["negative"]) / samples
+    print(f"price over {n} scenarios ({samples} samples): {d:+.2f} pp")
+
+
 def _cost(scenario, passes):
     """Median and p99 (us) of the guard + stage per step, and ssik's seeded IK median."""
     from elbowroom import Avoider
@@ -186,7 +246,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-dynamic", action="store_true")
     ap.add_argument("--bound", type=int, default=0, metavar="N",
                     help="the hindsight bound of the price on N scenarios instead")  # fmt: skip
+    ap.add_argument("--price", type=int, default=0, metavar="N",
+                    help="the price: exact with and without the stage on N scenarios")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.price:
+        _price(args.price)
+        return 0
     from elbowroom import paper_experiment, run
     from elbowroom.experiments.randomized import (
         DEFAULT_DT,
