@@ -105,8 +105,12 @@ ARC_END_JUMP = 3.0
 #: the stage, scenarios 0-199 of the evaluation (seed 0), share of negative margins:
 #: without the foresight 9.18 %, 5: 8.40 %, 8: 8.34 %, 12: 8.15 %, 16: 8.31 %, 20: 8.20 %
 #: (candidates without jerk ramps and without the joint-limit check, which bought
-#: clearance by steering into the stage's clipping at a joint limit); with both: 12:
-#: 8.53 %, 20: 9.16 %.
+#: clearance by steering into the stage's clipping at a joint limit: 898 samples at a
+#: limit on scenarios 0-49 where the method without foresight had 168); as here, with
+#: both: 8: 8.49 %, 12: 8.53 %, 16: 8.75 %, 20: 9.16 % (differences below ~0.3 pp are
+#: noise). Scenarios 200-399: 13.09 % without, 12.47 % with it (without the stage
+#: 11.09 %). The task's preview poses as the horizon's flanges instead of the current
+#: one: 8.75 % on 0-199 (not kept).
 FORESEE_STEPS = 12
 #: The foresight's candidate motions: ramp the arm-angle acceleration to these shares of
 #: the planned one (ACCEL_PLAN_FRACTION's) and hold it (the rate within its bound).
