@@ -188,6 +188,9 @@ class ExactMethod(ArmAngleMethod):
     def adopt(self, other: ArmAngleMethod) -> None:
         self._prev_segs = getattr(other, "_prev_segs", None)
         self._prev_bounds = getattr(other, "_prev_bounds", None)
+        self._prev_segs2 = getattr(other, "_prev_segs2", None)
+        self._prev_segs3 = getattr(other, "_prev_segs3", None)
+        self._last_step = getattr(other, "_last_step", None)
         self.last_q = getattr(other, "last_q", None)
 
     def step(self, ctx: StepContext, filt: CriticallyDampedFilter) -> MethodOutput:
