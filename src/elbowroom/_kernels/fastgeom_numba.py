@@ -29,6 +29,7 @@ kernel                      reference
 :func:`segment_margin`      :meth:`elbowroom.safety.volume.SafetyVolume.segment_margin`
 :func:`rotation_to_clear`   :func:`elbowroom.control.algorithm1.rotation_to_clear`
 :func:`algorithm1`          :func:`elbowroom.control.algorithm1.algorithm1`
+:func:`foresee_scores`     the scoring loop of ``ExactMethod._foresee``
 ==========================  ==================================================
 
 The tolerance constants are imported from the reference modules (one definition
@@ -302,6 +303,45 @@ def link_margins(pts, segs, radius, r_min, r_max):
 def margins(geom, q, segs, radius, r_min, r_max):
     """:func:`link_margins` at the key points of the joint vector ``q`` (7,)."""
     return link_margins(key_points(geom, q), segs, radius, r_min, r_max)
+
+
+@_jit
+def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi):
+    """Scores of candidate arm-angle step sequences (``ExactMethod._foresee``).
+
+    Row c of ``steps`` (C, H) is summed from ``alpha0``; at sample h the margin of the
+    obstacles ``horizon[h]`` (H, K, 2, 3) at the IK of ``rows`` there is taken. Returns
+    the negative margins counted (C,) and minus the worst margin (C,); H + 1 and inf
+    where an angle leaves [lo, hi] or is unreachable (the same key as the Python loop).
+    """
+    n_c, n_h = steps.shape
+    neg = np.zeros(n_c, np.int64)
+    key = np.empty(n_c)
+    for c in range(n_c):
+        a = alpha0
+        count = 0
+        worst = np.inf
+        bad = False
+        for h in range(n_h):
+            a += steps[c, h]
+            if not lo <= a <= hi:
+                bad = True
+                break
+            q, status = ik(geom, rows, a, config)
+            if status == UNREACHABLE:
+                bad = True
+                break
+            m, _ = margins(geom, q, horizon[h], radius, r_min, r_max)
+            if m < 0.0:
+                count += 1
+            worst = min(worst, m)
+        if bad:
+            neg[c] = n_h + 1
+            key[c] = np.inf
+        else:
+            neg[c] = count
+            key[c] = -worst
+    return neg, key
 
 
 # --------------------------------------------------------------------------- Algorithm 1

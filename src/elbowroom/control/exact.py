@@ -33,6 +33,7 @@ elbow's joint-limit arc is taken instead (:meth:`ExactMethod._foresee`, flag
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -438,15 +439,6 @@ class ExactMethod(ArmAngleMethod):
         last_step, self._last_step = self._last_step, prev_step
         if prev is None or prev.shape != segs.shape or not segs.size:
             return step
-        pose = ctx.pose
-        acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
-        jerk = _bound(self._jerk_robot, pose, alpha_prev, self.config)
-        if not (math.isfinite(acc) and acc > 0.0 and math.isfinite(jerk) and jerk > 0.0):
-            return step
-        dt = self.dt
-        dv = ACCEL_PLAN_FRACTION * acc * dt * dt
-        dj = FORESEE_JERK_FRACTION * jerk * dt * dt * dt
-        a0 = 0.0 if last_step is None else prev_step - last_step
         vel = segs - prev
         if prev2 is not None and prev2.shape == segs.shape:
             accel = segs - 2.0 * prev + prev2
@@ -455,8 +447,22 @@ class ExactMethod(ArmAngleMethod):
         fast = _fastgeom.get_backend("auto")
         geom, sv, cfg, flange = self.robot.geometry, self.safety, self.config, ctx.flange
         radius = ctx.radius
-        horizon = [segs + vel * h + accel * (0.5 * h * h) for h in range(1, FORESEE_STEPS + 1)]
+        hs = np.arange(1, FORESEE_STEPS + 1, dtype=float)[:, None, None, None]
+        horizon = segs + vel * hs + accel * (0.5 * hs * hs)  # (H, K, 2, 3)
         lo_j, hi_j = within
+        if fast.name == "numba":  # the same loop compiled (fastgeom_numba.foresee_scores)
+            kern = _foresee_kernel()
+            rows = np.ascontiguousarray(flange, dtype=np.float64)
+            rad = np.zeros(segs.shape[0]) if radius is None else np.asarray(radius, float)
+            hz = np.ascontiguousarray(horizon)
+
+            def scores(cands):
+                neg, key = kern(geom, rows, int(cfg), float(alpha_prev), np.asarray(cands),
+                                hz, rad, float(sv.r_min), float(sv.r_max), float(lo_j),
+                                float(hi_j))  # fmt: skip
+                return list(zip(neg.tolist(), key.tolist(), strict=True))
+        else:
+            scores = None
 
         def score(steps):
             a, neg, worst = alpha_prev, 0, math.inf
@@ -481,12 +487,23 @@ class ExactMethod(ArmAngleMethod):
             return out
 
         nominal = [step] * FORESEE_STEPS
-        best, best_key = step, score(nominal)
+        best, best_key = step, (score(nominal) if scores is None else scores([nominal])[0])
         if best_key[0] == 0:
             return step
-        for c in FORESEE_GAINS:
-            steps = ramp(c * dv)
-            key = score(steps)
+        # The candidates' bounds, only where the plan is predicted to meet an obstacle
+        # (where a bound is not finite and positive no candidate is tried).
+        pose = ctx.pose
+        acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
+        jerk = _bound(self._jerk_robot, pose, alpha_prev, self.config)
+        if not (math.isfinite(acc) and acc > 0.0 and math.isfinite(jerk) and jerk > 0.0):
+            return step
+        dt = self.dt
+        dv = ACCEL_PLAN_FRACTION * acc * dt * dt
+        dj = FORESEE_JERK_FRACTION * jerk * dt * dt * dt
+        a0 = 0.0 if last_step is None else prev_step - last_step
+        cands = [ramp(c * dv) for c in FORESEE_GAINS]
+        keys = [score(c) for c in cands] if scores is None else scores(cands)
+        for steps, key in zip(cands, keys, strict=True):
             if key < best_key:
                 best, best_key = steps[0], key
         return best
@@ -700,6 +717,14 @@ def _component_bounds(arcs, alpha):
     lo, hi = comp
     x = lo + (alpha - lo) % TWO_PI
     return alpha + (lo - x), alpha + (hi - x)
+
+
+@functools.cache
+def _foresee_kernel():
+    """The compiled scoring loop of :meth:`ExactMethod._foresee` (numba backend only)."""
+    from .._kernels import load
+
+    return load("fastgeom_numba", "numba", "backend").foresee_scores
 
 
 def _brake_step(distance: float, dv: float) -> float:
