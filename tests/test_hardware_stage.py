@@ -293,6 +293,10 @@ class _FakeOut:
     def __init__(self, q, qd, qdd):
         self.new_position, self.new_velocity, self.new_acceleration = q, qd, qdd
 
+    def pass_to_input(self, inp):  # as Ruckig's OutputParameter.pass_to_input
+        inp.current_position, inp.current_velocity = self.new_position, self.new_velocity
+        inp.current_acceleration = self.new_acceleration
+
 
 def _fake_candidate(stage: HardwareStage, q, qd, qdd) -> None:
     out = _FakeOut(list(q), list(qd), list(qdd))

@@ -609,8 +609,12 @@ class Avoider:
             # (peak accelerations 0.5-0.8 of the limits, periods 0.6-2 s): the stage then
             # passes through the commands to 1e-8 rad; with the first-order velocity alone
             # it lags up to 0.14 rad, with the second-order pair up to 0.38 rad.
-            # (step_cubic: the same differences in plain floats, bitwise equal, 12 us less.)
-            res = stage.step_cubic(target, last, last2, last3)
+            # (follow_cubic: step_cubic's differences in plain floats, bitwise equal, and
+            # only the positions of its StageResult.)
+            q, ok = stage.follow_cubic(target, last, last2, last3)
+            if not ok:
+                flags.append("hardware_fallback")
+            return q
         if not res.ok:
             flags.append("hardware_fallback")
         return res.q

@@ -297,6 +297,15 @@ class HardwareStage:
         self._origin: list = [None] * 7
         self._joint_t = [0.0] * 7
         self._state: tuple[list, list, list] | None = None
+        # True while the state is Ruckig's last output, bitwise (the last step accepted
+        # every joint): the next step copies it into the input in C++
+        # (OutputParameter.pass_to_input) instead of three list conversions.
+        self._passed = False
+        # The target velocity and acceleration objects last given to Ruckig: a constant
+        # (_ZERO7) given again is not converted again.
+        self._tv_set: object = None
+        self._ta_set: object = None
+        self._cubic_v, self._cubic_a = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
 
     # ------------------------------------------------------------------ state
     @property
@@ -370,6 +379,7 @@ class HardwareStage:
         self._origin = [state] * 7
         self._joint_t = [0.0] * 7
         self._state = state
+        self._passed = False
 
     # ------------------------------------------------------------------ step
     def _certified(self, j: int, p: float, v: float, a: float) -> bool:
@@ -415,21 +425,23 @@ class HardwareStage:
         InputError
             A wrongly shaped or non-finite target, or a step before :meth:`reset`.
         """
-        if self._state is None:
-            raise InputError("state: the stage has no state yet; call reset(q) first")
-        tq = _floats7(q_target, "q_target")
         if qd_target is None:
-            return self._advance(tq, None, None)
-        tv = _floats7(qd_target, "qd_target")
-        ta = None if qdd_target is None else _floats7(qdd_target, "qdd_target")
-        return self._advance(tq, tv, ta)
+            (tq,) = self._targets((q_target, "q_target"))
+            return self._result(*self._advance(tq, None, None))
+        if qdd_target is None:
+            tq, tv = self._targets((q_target, "q_target"), (qd_target, "qd_target"))
+            return self._result(*self._advance(tq, tv, None))
+        tq, tv, ta = self._targets(
+            (q_target, "q_target"), (qd_target, "qd_target"), (qdd_target, "qdd_target")
+        )
+        return self._result(*self._advance(tq, tv, ta))
 
     def step_cubic(self, q_target, q_last, q_last2, q_last3) -> StageResult:
         """:meth:`step` towards ``q_target`` with the target velocity and acceleration of
         the cubic through the last four commands (third-order backward differences at
         the cycle time ``dt``): ``qd = (11 q - 18 q1 + 9 q2 - 2 q3) / (6 dt)``, ``qdd =
-        (2 q - 5 q1 + 4 q2 - q3) / dt^2`` (``Avoider``'s use; in plain floats, the same
-        operations in the same order as with numpy arrays, so bitwise the same).
+        (2 q - 5 q1 + 4 q2 - q3) / dt^2`` (in plain floats, the same operations in the
+        same order as with numpy arrays, so bitwise the same).
 
         Parameters
         ----------
@@ -445,25 +457,63 @@ class HardwareStage:
         InputError
             A wrongly shaped or non-finite argument, or a step before :meth:`reset`.
         """
+        return self._result(*self._advance(*self._cubic(q_target, q_last, q_last2, q_last3)))
+
+    def follow_cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[np.ndarray, bool]:
+        """:meth:`step_cubic`'s executed positions and ``ok`` only (``Avoider``'s use):
+        the same step, bitwise, without building the :class:`StageResult`.
+
+        Parameters
+        ----------
+        q_target, q_last, q_last2, q_last3 : arrays, shape (7,)
+            This command and the three before it, rad.
+
+        Returns
+        -------
+        q : array, shape (7,)
+            Joint positions after the cycle, rad (``StageResult.q``).
+        ok : bool
+            ``StageResult.ok``: the step followed the plan to its target.
+
+        Raises
+        ------
+        InputError
+            As :meth:`step_cubic`.
+        """
+        adv = self._advance(*self._cubic(q_target, q_last, q_last2, q_last3))
+        return np.array(adv[0]), adv[5]
+
+    def _targets(self, *named) -> list:
+        """The shared preamble of the steps: the stage has a state, and every
+        ``(value, name)`` is 7 finite floats (as lists, in order)."""
         if self._state is None:
             raise InputError("state: the stage has no state yet; call reset(q) first")
-        tq = _floats7(q_target, "q_target")
-        q1 = _floats7(q_last, "q_last")
-        q2 = _floats7(q_last2, "q_last2")
-        q3 = _floats7(q_last3, "q_last3")
-        cv, ca = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
-        z = zip(tq, q1, q2, q3, strict=True)
-        tv = [(11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv for x, a, b, c in z]
-        z = zip(tq, q1, q2, q3, strict=True)
-        ta = [(2.0 * x - 5.0 * a + 4.0 * b - c) * ca for x, a, b, c in z]
-        return self._advance(tq, tv, ta)
+        return [_floats7(value, name) for value, name in named]
 
-    def _advance(self, tq: list, tv: list | None, ta: list | None) -> StageResult:
-        """:meth:`step` from validated lists of 7 floats (modified in place)."""
+    def _cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[list, list, list]:
+        """The validated target and the cubic's velocity and acceleration (step_cubic)."""
+        tq, q1, q2, q3 = self._targets(
+            (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"), (q_last3, "q_last3")
+        )
+        cv, ca = self._cubic_v, self._cubic_a
+        tv = [(11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv for x, a, b, c in zip(tq, q1, q2, q3)]
+        ta = [(2.0 * x - 5.0 * a + 4.0 * b - c) * ca for x, a, b, c in zip(tq, q1, q2, q3)]
+        return tq, tv, ta
+
+    def _result(self, q1, v1, a1, a0, flags, accepted, result) -> StageResult:
+        """The :class:`StageResult` of :meth:`_advance`'s state."""
+        inv_dt = self._inv_dt
+        jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
+        arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
+        return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
+
+    def _advance(self, tq: list, tv: list | None, ta: list | None) -> tuple:
+        """:meth:`step` from validated lists of 7 floats (modified in place): the new
+        state's lists ``(q, qd, qdd)``, the previous ``qdd``, the flags (int), ``ok`` and
+        Ruckig's result code."""
         flags = 0
         if tv is None:
-            tv = [0.0] * 7
-            ta = _ZERO7
+            tv = ta = _ZERO7
             lo_t, hi_t = self._lo_t, self._hi_t
             for j in range(7):
                 if not lo_t[j] <= tq[j] <= hi_t[j]:
@@ -490,12 +540,19 @@ class HardwareStage:
         rk = self._rk
         inp, out = self._inp, self._out
         q0, v0, a0 = self._state
-        inp.current_position = q0
-        inp.current_velocity = v0
-        inp.current_acceleration = a0
+        if self._passed:
+            # The state is the last plan's output, bitwise: Ruckig copies it over itself.
+            out.pass_to_input(inp)
+        else:
+            inp.current_position = q0
+            inp.current_velocity = v0
+            inp.current_acceleration = a0
         inp.target_position = tq
-        inp.target_velocity = tv
-        inp.target_acceleration = ta
+        if tv is not self._tv_set:  # _ZERO7 stays set while the targets have no velocity
+            inp.target_velocity = self._tv_set = tv
+        if ta is not self._ta_set:
+            inp.target_acceleration = self._ta_set = ta
+        self._passed = False
         try:
             result = int(self._otg.update(inp, out))
         except rk.RuckigError:
@@ -524,6 +581,7 @@ class HardwareStage:
         if rejected is None:
             self._origin = [state] * 7
             self._joint_t = [0.0] * 7
+            self._passed = True
             accepted = True
         else:
             accepted = False
@@ -541,10 +599,7 @@ class HardwareStage:
                 # Rounding guard only: the certified stop lies inside.
                 q1[j] = lo[j] if x < lo[j] else hi[j] if x > hi[j] else x
         self._state = state
-        inv_dt = self._inv_dt
-        jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
-        arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
-        return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
+        return q1, v1, a1, a0, flags, accepted, result
 
     def _clip_joint(self, j: int, tq: list, tv: list | None, ta: list | None) -> int:
         """Clip joint j's target position ``tq[j]``, velocity ``tv[j]`` and acceleration
