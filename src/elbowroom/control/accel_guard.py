@@ -102,17 +102,27 @@ class AccelGuard:
         self.last2_q: np.ndarray | None = None
         self._lists: tuple = (None, None, None)  # the last three commands as lists
         self._h_spd_l, self._h_jerk_l = self._h_spd.tolist(), self._h_jerk.tolist()
+        # Per joint (joint limits, acceleration, speed and jerk half-widths), for the
+        # fast inside test of limit (one tuple unpacked per joint).
+        self._rows = tuple(zip(self._lower, self._upper, self._h_acc_l, self._h_spd_l,
+                               self._h_jerk_l, strict=True))  # fmt: skip
+        self._finite = False  # the last three commands (or two) are known to be finite
 
     def push(self, q) -> None:
         """Record the command ``q`` (7,) sent to the stage (None: forget the history)."""
         if q is None:
             self.last_q = self.last2_q = self.last3_q = None
             self._lists = (None, None, None)
+            self._finite = False
             return
         self.last3_q = self.last2_q
         self.last2_q = self.last_q
         self.last_q = np.array(q, dtype=float)
-        self._lists = (self.last_q.tolist(), *self._lists[:2])
+        self._lists = lists = (self.last_q.tolist(), *self._lists[:2])
+        # A finite sum: every entry finite (an overflow only sends limit the full way).
+        total = sum(lists[0]) + (0.0 if lists[1] is None else sum(lists[1]))
+        total += 0.0 if lists[2] is None else sum(lists[2])
+        self._finite = total - total == 0.0
 
     @property
     def active(self) -> bool:
@@ -131,6 +141,42 @@ class AccelGuard:
             meet = lo_j <= hi_j  # where they do not meet, the acceleration box rules
             lo, hi = np.where(meet, lo_j, lo), np.where(meet, hi_j, hi)
         return lo, hi
+
+    def _inside(self, q) -> bool:
+        """True when ``q`` (7,) certainly lies in :meth:`_box_lists`'s box after the
+        clipping of :meth:`excess`, decided in plain floats: then ``excess(q) <= 0`` (a
+        finite ``lo - x <= 0`` exactly when ``lo <= x``, and the half-width is positive).
+        False where that does not decide (outside, a NaN, a history not known finite):
+        :meth:`limit` then takes the full way."""
+        l1, l2, l3 = self._lists
+        if not self._finite or l2 is None:
+            return False
+        if l3 is None:
+            l3 = (None,) * 7
+        qs = np.asarray(q, dtype=float).tolist()
+        for x, a, b, c, (ql, qu, ha, hs, hj) in zip(qs, l1, l2, l3, self._rows,
+                                                    strict=True):  # fmt: skip
+            if not ql <= x <= qu:
+                if x != x:
+                    return False
+                x = ql if x < ql else qu
+            # _box_lists's operations, joint by joint.
+            m = 2.0 * a - b
+            u, v = m - ha, a - hs
+            lo = u if u >= v else v
+            u, v = m + ha, a + hs
+            hi = u if u <= v else v
+            if c is not None:
+                cj = 3.0 * (a - b) + c
+                u = cj - hj
+                lj = lo if lo >= u else u
+                u = cj + hj
+                uj = hi if hi <= u else u
+                if lj <= uj:
+                    lo, hi = lj, uj
+            if not lo <= x <= hi or lo - lo != 0.0 or hi - hi != 0.0:
+                return False
+        return True
 
     def _box_lists(self):
         """:meth:`box` in plain floats, the same IEEE operations joint by joint, as two
@@ -198,11 +244,22 @@ class AccelGuard:
 
     def _scan(self, rows, alphas: np.ndarray, box) -> np.ndarray:
         """Which arm angles ``alphas`` (M,) put the pose's joints in ``box`` (bool (M,)):
-        one vectorized IK for the search, joints unwrapped relative to the last command
-        and clipped into the position limits as in :meth:`excess`."""
-        geom, cfg = self.robot.geometry, self.config
-        pose = np.asarray(rows, dtype=float)[None]
-        qs, sts = _k.ik_vectorized(geom, pose, alphas, np.full(1, cfg))
+        one batched IK for the search (the compiled loop that
+        :func:`~elbowroom.kinematics.closed_form.ik_vectorized` runs when
+        numba is installed, called directly; else ik_vectorized's numpy core), joints
+        unwrapped relative to the last command and clipped into the position limits as
+        in :meth:`excess`."""
+        geom, cfg, fast = self.robot.geometry, self.config, self._fastik
+        if fast is None:
+            pose = np.asarray(rows, dtype=float)[None]
+            qs, sts = _k.ik_vectorized(geom, pose, alphas, np.full(1, cfg))
+        else:  # ik_vectorized's own compiled loop, called directly (the speed guard's way)
+            n = len(alphas)
+            qs, sts = np.empty((n, 7)), np.empty(n, dtype=np.int8)
+            flat = np.array(rows, dtype=np.float64).reshape(1, 16)
+            alphas = np.ascontiguousarray(alphas, dtype=np.float64)
+            fast.ik_batch(geom, flat, np.zeros(n, dtype=np.int64), alphas,
+                          np.full(n, cfg, dtype=np.int64), qs, sts)  # fmt: skip
         jump = qs - self.last_q
         qs = np.where(np.abs(jump) > np.pi, qs - 2.0 * np.pi * np.round(jump / (2.0 * np.pi)), qs)
         qs = np.clip(qs, self.robot.lower, self.robot.upper)
@@ -231,6 +288,8 @@ class AccelGuard:
         (alpha, q, status, limited, within)
             ``within``: the returned joints lie in the box.
         """
+        if self._inside(q):  # the usual step: the request stands (the full way agrees)
+            return alpha_f, q, status, False, True
         plain = self._box_lists()
         if plain is None:  # a non-finite history: numpy's rules throughout
             box = self.box()

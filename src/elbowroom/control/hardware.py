@@ -496,8 +496,14 @@ class HardwareStage:
             (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"), (q_last3, "q_last3")
         )
         cv, ca = self._cubic_v, self._cubic_a
-        tv = [(11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv for x, a, b, c in zip(tq, q1, q2, q3)]
-        ta = [(2.0 * x - 5.0 * a + 4.0 * b - c) * ca for x, a, b, c in zip(tq, q1, q2, q3)]
+        tv = [
+            (11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv
+            for x, a, b, c in zip(tq, q1, q2, q3, strict=True)
+        ]
+        ta = [
+            (2.0 * x - 5.0 * a + 4.0 * b - c) * ca
+            for x, a, b, c in zip(tq, q1, q2, q3, strict=True)
+        ]
         return tq, tv, ta
 
     def _result(self, q1, v1, a1, a0, flags, accepted, result) -> StageResult:
