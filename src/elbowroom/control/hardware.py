@@ -492,18 +492,32 @@ class HardwareStage:
 
     def _cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[list, list, list]:
         """The validated target and the cubic's velocity and acceleration (step_cubic)."""
-        tq, q1, q2, q3 = self._targets(
-            (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"), (q_last3, "q_last3")
-        )
+        a, b, c, d = q_target, q_last, q_last2, q_last3
+        if (
+            self._state is not None
+            and type(a) is np.ndarray and type(b) is np.ndarray
+            and type(c) is np.ndarray and type(d) is np.ndarray
+            and a.dtype is _F64 and b.dtype is _F64 and c.dtype is _F64 and d.dtype is _F64
+            and a.shape == b.shape == c.shape == d.shape == (7,)
+        ):  # fmt: skip
+            # _floats7's fast path for the four at once: a finite sum, every entry finite.
+            tq, q1, q2, q3 = a.tolist(), b.tolist(), c.tolist(), d.tolist()
+            total = sum(tq) + sum(q1) + sum(q2) + sum(q3)
+            if not total - total == 0.0:  # a non-finite entry (or an overflow)
+                tq, q1, q2, q3 = self._targets(
+                    (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
+                )
+        else:
+            tq, q1, q2, q3 = self._targets(
+                (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
+            )
         cv, ca = self._cubic_v, self._cubic_a
-        tv = [
-            (11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv
-            for x, a, b, c in zip(tq, q1, q2, q3, strict=True)
-        ]
-        ta = [
-            (2.0 * x - 5.0 * a + 4.0 * b - c) * ca
-            for x, a, b, c in zip(tq, q1, q2, q3, strict=True)
-        ]
+        tv: list = []
+        ta: list = []
+        put_v, put_a = tv.append, ta.append
+        for x, y, z, w in zip(tq, q1, q2, q3, strict=True):
+            put_v((11.0 * x - 18.0 * y + 9.0 * z - 2.0 * w) * cv)
+            put_a((2.0 * x - 5.0 * y + 4.0 * z - w) * ca)
         return tq, tv, ta
 
     def _result(self, q1, v1, a1, a0, flags, accepted, result) -> StageResult:
