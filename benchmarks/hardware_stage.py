@@ -6,8 +6,8 @@ through its joint commands at the run's sample time (60 ms) and solves ssik's se
 IK (``iiwa7_ik``, ``max_solutions=1``, seed the previous command) on the run's target
 poses -- the three calls interleaved sample by sample so they share the machine's
 load, each timed alone with ``perf_counter_ns``. The stages: as ``Avoider._execute``
-drives it (``arrive_in_cycle=True``; target velocity and acceleration of the cubic
-through the last four commands, computed outside the timing), and time-optimal
+drives it (``arrive_in_cycle=True``, :meth:`HardwareStage.follow_cubic`: target velocity
+and acceleration of the cubic through the last four commands), and time-optimal
 (``arrive_in_cycle=False``, target velocity the command's backward difference). Also:
 the stage at 1 kHz on the linearly interpolated commands (the dynamic replay's use),
 and the stage's fallbacks and the commands' limit use (finite differences) with and
@@ -167,11 +167,6 @@ def main(argv=None) -> int:
         man = ssik.Manipulator.from_prebuilt("iiwa7_ik")
     except ImportError:
         man = None
-    # Avoider._execute's targets: the cubic through the last four commands.
-    vel3 = np.zeros_like(q)
-    acc3 = np.zeros_like(q)
-    vel3[3:] = (11.0 * q[3:] - 18.0 * q[2:-1] + 9.0 * q[1:-2] - 2.0 * q[:-3]) / (6.0 * dt)
-    acc3[3:] = (2.0 * q[3:] - 5.0 * q[2:-1] + 4.0 * q[1:-2] - q[:-3]) / (dt * dt)
     stage = HardwareStage(robot, dt)
     avoider_stage = HardwareStage(robot, dt, arrive_in_cycle=True)
     t_stage: list[int] = []
@@ -195,13 +190,13 @@ def main(argv=None) -> int:
             fallbacks += bool(res.flags & StageFlag.FALLBACK)
             out[i] = res.q
             if i >= 3:
-                v3, a3 = vel3[i], acc3[i]
+                q1, q2, q3 = q[i - 1], q[i - 2], q[i - 3]
                 t0 = time.perf_counter_ns()
-                res = avoider_stage.step(qi, v3, a3)
+                _, ok = avoider_stage.follow_cubic(qi, q1, q2, q3)
                 t_av.append(time.perf_counter_ns() - t0)
             else:
-                res = avoider_stage.step(qi, vi)
-            av_fallbacks += bool(res.flags & StageFlag.FALLBACK)
+                ok = avoider_stage.step(qi, vi).ok
+            av_fallbacks += not ok
     print(machine_info() if callable(machine_info) else "")
     print(f"paper experiment, exact method, {len(q)} samples at dt = {dt} s, {args.passes} passes")
     print(f"stage step as in Avoider:      {_stats(t_av)}; fallbacks {av_fallbacks}")

@@ -752,3 +752,148 @@ def test_step_cubic_errors():
         args[k] = np.r_[np.inf, np.zeros(6)]
         with pytest.raises(InputError, match=f"{name}: contains 1 non-finite"):
             stage.step_cubic(*args)
+
+
+def _jumping_history(rng, n: int, dt: float):
+    """Commands near the upper position limits that jump every cycle (fallbacks, clipped
+    targets, Ruckig errors in between are the point), each with its last three."""
+    hist = [np.zeros(7)] * 3
+    for k in range(n):
+        scale = 0.3 if k % 7 else 1.5  # every seventh command jumps far
+        q = np.clip(hist[0] + rng.normal(0.0, scale, 7), ROBOT.lower * 1.1, ROBOT.upper * 1.1)
+        yield q, hist
+        hist = [q, hist[0], hist[1]]
+
+
+def test_follow_cubic_is_step_cubic_bitwise():
+    """follow_cubic's (q, ok) are step_cubic's, on commands that jump every cycle (with
+    clipped targets and a stretch of Ruckig errors), bitwise; its errors are
+    step_cubic's."""
+    rng = np.random.default_rng(21)
+    dt = 0.06
+    a, b = HardwareStage(ROBOT, dt, True), HardwareStage(ROBOT, dt, True)
+    a.reset(np.zeros(7))
+    b.reset(np.zeros(7))
+    fallbacks, seen = 0, StageFlag.NONE
+    for k, (q, hist) in enumerate(_jumping_history(rng, 300, dt)):
+        if k == 100:
+            real = a._otg, b._otg
+            a._otg = b._otg = _FakeOtg(ruckig.Result.ErrorExecutionTimeCalculation)
+        if k == 105:
+            a._otg, b._otg = real
+        res = a.step_cubic(q, *hist)
+        qb, ok = b.follow_cubic(q, *hist)
+        assert np.array_equal(res.q, qb) and res.ok == ok and type(ok) is bool
+        fallbacks += not ok
+        seen |= res.flags
+    assert fallbacks >= 5 and seen & StageFlag.TARGET_CLIPPED and seen & StageFlag.VELOCITY_CLIPPED
+    with pytest.raises(InputError, match="q_last2: contains 1 non-finite"):
+        b.follow_cubic(np.zeros(7), np.zeros(7), np.r_[np.nan, np.zeros(6)], np.zeros(7))
+    with pytest.raises(InputError, match=r"q_last: expected shape \(\.\.\., 7\)"):
+        b.follow_cubic(np.zeros(7), np.zeros(6), np.zeros(7), np.zeros(7))
+    # Lists and other dtypes take the general validation, with the same result.
+    c, d = HardwareStage(ROBOT, dt, True), HardwareStage(ROBOT, dt, True)
+    c.reset(np.zeros(7))
+    d.reset(np.zeros(7))
+    args = [np.full(7, 0.01), np.zeros(7), np.zeros(7), np.zeros(7)]
+    qc, _ = c.follow_cubic(*args)
+    qd, _ = d.follow_cubic(*[x.astype(np.float32).tolist() for x in args])
+    assert np.array_equal(qc, c.state[0]) and np.allclose(qc, qd, rtol=0, atol=1e-9)
+
+
+def test_state_passed_in_cpp_equals_the_python_setters():
+    """After an accepted step the stage hands its state to Ruckig with pass_to_input;
+    a stage that always sets the state from Python gives the same steps bitwise, through
+    jumps, fallbacks, Ruckig errors and steps with and without target velocities."""
+    rng = np.random.default_rng(8)
+    dt = 0.01
+    a, b = HardwareStage(ROBOT, dt), HardwareStage(ROBOT, dt)
+    a.reset(np.zeros(7))
+    b.reset(np.zeros(7))
+    passed = 0
+    for k, (q, hist) in enumerate(_jumping_history(rng, 400, dt)):
+        if k in (50, 250):
+            real = a._otg, b._otg
+            a._otg = b._otg = _FakeOtg(raise_error=True)
+        if k in (53, 253):
+            a._otg, b._otg = real
+        passed += a._passed
+        b._passed = False  # b: the state always set from Python
+        if k % 3 == 0:
+            ra, rb = a.step(q), b.step(q)
+        elif k % 3 == 1:
+            vel = (q - hist[0]) / dt
+            ra, rb = a.step(q, vel), b.step(q, vel)
+        else:
+            ra, rb = a.step_cubic(q, *hist), b.step_cubic(q, *hist)
+        for f in ("q", "qd", "qdd", "jerk"):
+            assert np.array_equal(getattr(ra, f), getattr(rb, f))
+        assert (ra.flags, ra.ok, ra.result) == (rb.flags, rb.ok, rb.result)
+        if k == 300:  # a reset in between: the state comes from Python again
+            a.reset(ra.q)
+            b.reset(rb.q)
+            assert not a._passed
+    assert 50 < passed < 400  # both paths were taken
+
+
+def test_accel_guard_inside_decides_as_the_excess():
+    """The acceleration guard's plain-float inside test says inside only where the
+    excess is <= 0, and on these histories exactly there: joints inside, on the box's
+    edges, outside, beyond the position limits, a NaN joint; False for a history that is
+    not finite or too short."""
+    from elbowroom.control.accel_guard import AccelGuard
+
+    rng = np.random.default_rng(17)
+    agree = inside = 0
+    for trial in range(300):
+        guard = AccelGuard(ROBOT, 0.06, 2)
+        for _ in range(2 + trial % 2):  # with and without the jerk term
+            guard.push(rng.uniform(-1, 1, 7) * rng.choice([1e-3, 1e-2, 0.1]))
+        box = guard.box()
+        mid = 0.5 * (box[0] + box[1])
+        for kind in range(8):
+            q = mid + rng.choice([0.0, 0.3, 1.0, 3.0]) * rng.normal(size=7) * guard._h_acc
+            if kind == 1:
+                q = box[0].copy()  # on the lower edge: inside
+            elif kind == 2:
+                q = box[1].copy()
+            elif kind == 3:
+                q[rng.integers(7)] = ROBOT.upper[0] + 1.0  # clipped first
+            elif kind == 4:
+                q[rng.integers(7)] = np.nan
+            fast = guard._inside(q)
+            full = guard.excess(q, box) <= 0.0
+            assert full or not fast
+            agree += fast == full
+            inside += fast
+    assert agree == 300 * 8 and inside > 300  # both answers occur
+    guard.push(np.full(7, np.inf))
+    assert not guard._inside(np.zeros(7))
+    guard.push(None)
+    guard.push(np.zeros(7))  # one command: no acceleration yet
+    assert not guard._inside(np.zeros(7))
+
+
+def test_accel_guard_scan_compiled_equals_the_batch_ik():
+    """The acceleration guard's scan with the compiled batch IK called directly gives
+    ik_vectorized's answer (the guard without the kernel), near and far from the box."""
+    pytest.importorskip("numba")
+    from elbowroom.control.accel_guard import AccelGuard
+
+    rng = np.random.default_rng(4)
+    geom_q = rng.uniform(ROBOT.lower * 0.8, ROBOT.upper * 0.8, (20, 7))
+    alphas = np.linspace(-0.05, 0.05, 41)
+    mixed = 0
+    for q in geom_q:
+        guard = AccelGuard(ROBOT, 0.06, int(ROBOT.config(q)))
+        for s in (2e-3, 1e-3, 0.0):
+            guard.push(q + s)
+        rows = ROBOT.fk(q).tolist()
+        a0 = float(ROBOT.arm_angle(q))
+        box = guard.box()
+        ok = guard._scan(rows, a0 + alphas, box)
+        guard._fastik = None
+        ok_ref = guard._scan(rows, a0 + alphas, box)
+        assert np.array_equal(ok, ok_ref)
+        mixed += 0 < ok.sum() < len(ok)
+    assert mixed >= 3
