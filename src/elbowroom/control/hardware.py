@@ -1,6 +1,6 @@
 r"""A jerk-limited online trajectory stage (Ruckig) between a method and the robot.
 
-Size: about 740 lines: the stage, its certified-stop fallback and the limit checks share
+Size: about 810 lines: the stage, its certified-stop fallback and the limit checks share
 Ruckig's state conventions; the closed-form stop itself is :mod:`~elbowroom.control.jerk_stop`.
 
 :class:`HardwareStage` takes one joint target per cycle (the method's command,
@@ -61,16 +61,22 @@ include position 0 (ruckig 0.19.4: a stop from 1.65 rad reports a minimum of 0.0
 harmless where 0 lies inside the limits (every iiwa joint) and avoided by the closed
 form.
 
-Cost: one Ruckig ``update`` (about 9 us) and the Python around it; the target's
-clipping and the certificate each have a fast path that decides exactly as the full
-computation (the clipping computes only joints near a bound, the certificate
-computes the stop only near a position limit), and :meth:`HardwareStage.step_cubic`
-takes ``Avoider``'s last four commands and forms the target velocity and
-acceleration in plain floats. Measured with ``benchmarks/hardware_stage.py`` (the
-paper experiment's exact commands at 60 ms, 5 passes, load average about 3.5 on 2
-cores): median 23.7 us a step as ``Avoider`` drives it, beside ssik's seeded IK
-median 23.4 us in the same loop (with the second Ruckig call and the per-joint Python
-before: 33.4 us beside 24.5 us).
+Cost: one Ruckig ``update`` (about 9 us warm, 14-16 us inside ``Avoider.step``) and
+the Python around it; the target's clipping and the certificate each have a fast path
+that decides exactly as the full computation (the clipping computes only joints near a
+bound, the certificate computes the stop only near a position limit); after a step that
+accepted every joint the state goes back to Ruckig in C++ (``pass_to_input``: the state
+is Ruckig's output, bitwise); :meth:`HardwareStage.step_cubic` takes ``Avoider``'s last
+four commands and forms the target velocity and acceleration in plain floats, and
+:meth:`HardwareStage.follow_cubic` (``Avoider``'s use) returns only the positions and
+``ok``. Measured with ``benchmarks/hardware_stage.py --passes 5 --avoider-passes 5``
+(the paper experiment at 60 ms, load average 5-6 on 2 cores, ssik's seeded IK in the
+same loop): the stage alone as ``Avoider`` drives it, median 28.7 us beside ssik's 29.0
+us (0.99x, now with the differences and the validation inside the timing); inside
+``Avoider.step`` (four avoiders interleaved with ssik, whose median there is 48.2 us):
+``_execute`` 42.3 us plus the acceleration guard 5.9 us, 1.01x ssik's median (exact),
+36.8 + 5.7 us, 0.89x (paper); Ruckig's ``update`` alone 15.7 / 14.2 us (0.33x / 0.30x),
+the floor of the Python around it.
 
 References
 ----------
