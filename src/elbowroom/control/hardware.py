@@ -1,6 +1,6 @@
 r"""A jerk-limited online trajectory stage (Ruckig) between a method and the robot.
 
-Size: about 740 lines: the stage, its certified-stop fallback and the limit checks share
+Size: about 810 lines: the stage, its certified-stop fallback and the limit checks share
 Ruckig's state conventions; the closed-form stop itself is :mod:`~elbowroom.control.jerk_stop`.
 
 :class:`HardwareStage` takes one joint target per cycle (the method's command,
@@ -61,16 +61,22 @@ include position 0 (ruckig 0.19.4: a stop from 1.65 rad reports a minimum of 0.0
 harmless where 0 lies inside the limits (every iiwa joint) and avoided by the closed
 form.
 
-Cost: one Ruckig ``update`` (about 9 us) and the Python around it; the target's
-clipping and the certificate each have a fast path that decides exactly as the full
-computation (the clipping computes only joints near a bound, the certificate
-computes the stop only near a position limit), and :meth:`HardwareStage.step_cubic`
-takes ``Avoider``'s last four commands and forms the target velocity and
-acceleration in plain floats. Measured with ``benchmarks/hardware_stage.py`` (the
-paper experiment's exact commands at 60 ms, 5 passes, load average about 3.5 on 2
-cores): median 23.7 us a step as ``Avoider`` drives it, beside ssik's seeded IK
-median 23.4 us in the same loop (with the second Ruckig call and the per-joint Python
-before: 33.4 us beside 24.5 us).
+Cost: one Ruckig ``update`` (about 9 us warm, 14-16 us inside ``Avoider.step``) and
+the Python around it; the target's clipping and the certificate each have a fast path
+that decides exactly as the full computation (the clipping computes only joints near a
+bound, the certificate computes the stop only near a position limit); after a step that
+accepted every joint the state goes back to Ruckig in C++ (``pass_to_input``: the state
+is Ruckig's output, bitwise); :meth:`HardwareStage.step_cubic` takes ``Avoider``'s last
+four commands and forms the target velocity and acceleration in plain floats, and
+:meth:`HardwareStage.follow_cubic` (``Avoider``'s use) returns only the positions and
+``ok``. Measured with ``benchmarks/hardware_stage.py --passes 5 --avoider-passes 5``
+(the paper experiment at 60 ms, load average 5-6 on 2 cores, ssik's seeded IK in the
+same loop): the stage alone as ``Avoider`` drives it, median 28.7 us beside ssik's 29.0
+us (0.99x, now with the differences and the validation inside the timing); inside
+``Avoider.step`` (four avoiders interleaved with ssik, whose median there is 48.2 us):
+``_execute`` 42.3 us plus the acceleration guard 5.9 us, 1.01x ssik's median (exact),
+36.8 + 5.7 us, 0.89x (paper); Ruckig's ``update`` alone 15.7 / 14.2 us (0.33x / 0.30x),
+the floor of the Python around it.
 
 References
 ----------
@@ -297,6 +303,15 @@ class HardwareStage:
         self._origin: list = [None] * 7
         self._joint_t = [0.0] * 7
         self._state: tuple[list, list, list] | None = None
+        # True while the state is Ruckig's last output, bitwise (the last step accepted
+        # every joint): the next step copies it into the input in C++
+        # (OutputParameter.pass_to_input) instead of three list conversions.
+        self._passed = False
+        # The target velocity and acceleration objects last given to Ruckig: a constant
+        # (_ZERO7) given again is not converted again.
+        self._tv_set: object = None
+        self._ta_set: object = None
+        self._cubic_v, self._cubic_a = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
 
     # ------------------------------------------------------------------ state
     @property
@@ -370,6 +385,7 @@ class HardwareStage:
         self._origin = [state] * 7
         self._joint_t = [0.0] * 7
         self._state = state
+        self._passed = False
 
     # ------------------------------------------------------------------ step
     def _certified(self, j: int, p: float, v: float, a: float) -> bool:
@@ -415,21 +431,23 @@ class HardwareStage:
         InputError
             A wrongly shaped or non-finite target, or a step before :meth:`reset`.
         """
-        if self._state is None:
-            raise InputError("state: the stage has no state yet; call reset(q) first")
-        tq = _floats7(q_target, "q_target")
         if qd_target is None:
-            return self._advance(tq, None, None)
-        tv = _floats7(qd_target, "qd_target")
-        ta = None if qdd_target is None else _floats7(qdd_target, "qdd_target")
-        return self._advance(tq, tv, ta)
+            (tq,) = self._targets((q_target, "q_target"))
+            return self._result(*self._advance(tq, None, None))
+        if qdd_target is None:
+            tq, tv = self._targets((q_target, "q_target"), (qd_target, "qd_target"))
+            return self._result(*self._advance(tq, tv, None))
+        tq, tv, ta = self._targets(
+            (q_target, "q_target"), (qd_target, "qd_target"), (qdd_target, "qdd_target")
+        )
+        return self._result(*self._advance(tq, tv, ta))
 
     def step_cubic(self, q_target, q_last, q_last2, q_last3) -> StageResult:
         """:meth:`step` towards ``q_target`` with the target velocity and acceleration of
         the cubic through the last four commands (third-order backward differences at
         the cycle time ``dt``): ``qd = (11 q - 18 q1 + 9 q2 - 2 q3) / (6 dt)``, ``qdd =
-        (2 q - 5 q1 + 4 q2 - q3) / dt^2`` (``Avoider``'s use; in plain floats, the same
-        operations in the same order as with numpy arrays, so bitwise the same).
+        (2 q - 5 q1 + 4 q2 - q3) / dt^2`` (in plain floats, the same operations in the
+        same order as with numpy arrays, so bitwise the same).
 
         Parameters
         ----------
@@ -445,25 +463,83 @@ class HardwareStage:
         InputError
             A wrongly shaped or non-finite argument, or a step before :meth:`reset`.
         """
+        return self._result(*self._advance(*self._cubic(q_target, q_last, q_last2, q_last3)))
+
+    def follow_cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[np.ndarray, bool]:
+        """:meth:`step_cubic`'s executed positions and ``ok`` only (``Avoider``'s use):
+        the same step, bitwise, without building the :class:`StageResult`.
+
+        Parameters
+        ----------
+        q_target, q_last, q_last2, q_last3 : arrays, shape (7,)
+            This command and the three before it, rad.
+
+        Returns
+        -------
+        q : array, shape (7,)
+            Joint positions after the cycle, rad (``StageResult.q``).
+        ok : bool
+            ``StageResult.ok``: the step followed the plan to its target.
+
+        Raises
+        ------
+        InputError
+            As :meth:`step_cubic`.
+        """
+        adv = self._advance(*self._cubic(q_target, q_last, q_last2, q_last3))
+        return np.array(adv[0]), adv[5]
+
+    def _targets(self, *named) -> list:
+        """The shared preamble of the steps: the stage has a state, and every
+        ``(value, name)`` is 7 finite floats (as lists, in order)."""
         if self._state is None:
             raise InputError("state: the stage has no state yet; call reset(q) first")
-        tq = _floats7(q_target, "q_target")
-        q1 = _floats7(q_last, "q_last")
-        q2 = _floats7(q_last2, "q_last2")
-        q3 = _floats7(q_last3, "q_last3")
-        cv, ca = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
-        z = zip(tq, q1, q2, q3, strict=True)
-        tv = [(11.0 * x - 18.0 * a + 9.0 * b - 2.0 * c) * cv for x, a, b, c in z]
-        z = zip(tq, q1, q2, q3, strict=True)
-        ta = [(2.0 * x - 5.0 * a + 4.0 * b - c) * ca for x, a, b, c in z]
-        return self._advance(tq, tv, ta)
+        return [_floats7(value, name) for value, name in named]
 
-    def _advance(self, tq: list, tv: list | None, ta: list | None) -> StageResult:
-        """:meth:`step` from validated lists of 7 floats (modified in place)."""
+    def _cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[list, list, list]:
+        """The validated target and the cubic's velocity and acceleration (step_cubic)."""
+        a, b, c, d = q_target, q_last, q_last2, q_last3
+        if (
+            self._state is not None
+            and type(a) is np.ndarray and type(b) is np.ndarray
+            and type(c) is np.ndarray and type(d) is np.ndarray
+            and a.dtype is _F64 and b.dtype is _F64 and c.dtype is _F64 and d.dtype is _F64
+            and a.shape == b.shape == c.shape == d.shape == (7,)
+        ):  # fmt: skip
+            # _floats7's fast path for the four at once: a finite sum, every entry finite.
+            tq, q1, q2, q3 = a.tolist(), b.tolist(), c.tolist(), d.tolist()
+            total = sum(tq) + sum(q1) + sum(q2) + sum(q3)
+            if not total - total == 0.0:  # a non-finite entry (or an overflow)
+                tq, q1, q2, q3 = self._targets(
+                    (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
+                )
+        else:
+            tq, q1, q2, q3 = self._targets(
+                (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
+            )
+        cv, ca = self._cubic_v, self._cubic_a
+        tv: list = []
+        ta: list = []
+        put_v, put_a = tv.append, ta.append
+        for x, y, z, w in zip(tq, q1, q2, q3, strict=True):
+            put_v((11.0 * x - 18.0 * y + 9.0 * z - 2.0 * w) * cv)
+            put_a((2.0 * x - 5.0 * y + 4.0 * z - w) * ca)
+        return tq, tv, ta
+
+    def _result(self, q1, v1, a1, a0, flags, accepted, result) -> StageResult:
+        """The :class:`StageResult` of :meth:`_advance`'s state."""
+        inv_dt = self._inv_dt
+        jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
+        arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
+        return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
+
+    def _advance(self, tq: list, tv: list | None, ta: list | None) -> tuple:
+        """:meth:`step` from validated lists of 7 floats (modified in place): the new
+        state's lists ``(q, qd, qdd)``, the previous ``qdd``, the flags (int), ``ok`` and
+        Ruckig's result code."""
         flags = 0
         if tv is None:
-            tv = [0.0] * 7
-            ta = _ZERO7
+            tv = ta = _ZERO7
             lo_t, hi_t = self._lo_t, self._hi_t
             for j in range(7):
                 if not lo_t[j] <= tq[j] <= hi_t[j]:
@@ -490,12 +566,19 @@ class HardwareStage:
         rk = self._rk
         inp, out = self._inp, self._out
         q0, v0, a0 = self._state
-        inp.current_position = q0
-        inp.current_velocity = v0
-        inp.current_acceleration = a0
+        if self._passed:
+            # The state is the last plan's output, bitwise: Ruckig copies it over itself.
+            out.pass_to_input(inp)
+        else:
+            inp.current_position = q0
+            inp.current_velocity = v0
+            inp.current_acceleration = a0
         inp.target_position = tq
-        inp.target_velocity = tv
-        inp.target_acceleration = ta
+        if tv is not self._tv_set:  # _ZERO7 stays set while the targets have no velocity
+            inp.target_velocity = self._tv_set = tv
+        if ta is not self._ta_set:
+            inp.target_acceleration = self._ta_set = ta
+        self._passed = False
         try:
             result = int(self._otg.update(inp, out))
         except rk.RuckigError:
@@ -524,6 +607,7 @@ class HardwareStage:
         if rejected is None:
             self._origin = [state] * 7
             self._joint_t = [0.0] * 7
+            self._passed = True
             accepted = True
         else:
             accepted = False
@@ -541,10 +625,7 @@ class HardwareStage:
                 # Rounding guard only: the certified stop lies inside.
                 q1[j] = lo[j] if x < lo[j] else hi[j] if x > hi[j] else x
         self._state = state
-        inv_dt = self._inv_dt
-        jerk = [(a - b) * inv_dt for a, b in zip(a1, a0, strict=True)]
-        arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
-        return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
+        return q1, v1, a1, a0, flags, accepted, result
 
     def _clip_joint(self, j: int, tq: list, tv: list | None, ta: list | None) -> int:
         """Clip joint j's target position ``tq[j]``, velocity ``tv[j]`` and acceleration
