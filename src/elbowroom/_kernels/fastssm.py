@@ -645,7 +645,8 @@ def grid_search(
     -1 where none does, ``-2 - i`` where the elbow plan at ``i`` met a pose the compiled
     pose check refuses (the caller searches with the reference). The arm-angle part of
     each command's velocity is ``(q - q_task) / dt`` (``Supervisor._alpha_part``: zero
-    for the last arm angle ``alpha_last``, without ``has_task`` or a free elbow)."""
+    for the last arm angle ``alpha_last`` or without ``has_task``; ``free`` only decides
+    whether the elbow's stop plan is checked)."""
     zeros = np.zeros(7)
     for idx in order:
         if not allowed[idx]:
@@ -653,7 +654,7 @@ def grid_search(
         q = qs[idx]
         qd = np.empty(7)
         qd_alpha = np.zeros(7)
-        moving = free and alphas[idx] != alpha_last and has_task
+        moving = alphas[idx] != alpha_last and has_task
         for j in range(7):
             qd[j] = (q[j] - ref[j]) / dt
             if moving:

@@ -112,7 +112,32 @@ class RateCheck:
                     return False, "separation", sep, -1, q
         if not sup._braking.elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep):
             return False, "separation", sep, -1, q
+        if not self.stoppable(q, rate, sep):
+            return False, "separation", sep, -1, q
         return True, "", sep, -1, q
+
+    def stoppable(self, q, rate, sep) -> bool:
+        r"""Where the task moves a pair inside its protective distance (``sep`` at the
+        command ``q``), the robot can be at rest at the next cycle: every joint's speed
+        :math:`|q_j - q_{prev,j}|/\Delta t \le \ddot q_{max,j} \Delta t`, so that
+        holding ``q`` then is within the acceleration limits.
+
+        Moving on inside S_p is allowed while no pair gets closer, but a person who
+        moves turns the direction from the link to them (as for the elbow's own
+        motion, :meth:`~.braking.BrakingPlan.elbow_stop_ok`): a link moving past them
+        almost tangentially at full rate is, one frame later, moving towards them, and
+        a stop along the path at the acceleration limits still moves it on (scenario
+        675 of the 1000: the wrist-flange link 0.03 mm closer at S = 0.168 m,
+        S_p = 0.494 m; along the path the first frame's person recedes all the way over
+        the braking distance, the next frame's approaches all the way). From a
+        stoppable speed the next cycle can hold the pose, whatever the frame shows."""
+        sup = self.sup
+        if rate <= 0.0 or not sup._humans.shape[0]:
+            return True
+        if not np.any(sep.separation < sep.protective - VETO_TOL):
+            return True
+        qd = np.abs(q - sup._q) / sup.dt
+        return bool(np.all(qd <= sup.robot.max_acceleration * sup.dt))
 
     def _at_compiled(self, q, qd, qd_alpha, alpha, s_next, rate, d_rate, extra):
         """:meth:`at` after its admissibility check, the rules compiled
@@ -136,5 +161,7 @@ class RateCheck:
             code < 0
             and not sup._braking.elbow_stop_ok(q, alpha, s_next, rate, d_rate, extra, qd_alpha, sep)
         ):
+            return False, "separation", sep, -1, q
+        if not self.stoppable(q, rate, sep):
             return False, "separation", sep, -1, q
         return True, "", sep, -1, q

@@ -347,8 +347,14 @@ class Supervisor:
 
     def _alpha_part(self, q, alpha, s_next) -> np.ndarray:
         """The arm-angle part of the command's joint velocity (separation's split), rad/s:
-        ``q`` against the same pose at the last command's arm angle. Shape (7,)."""
-        if not self._free or alpha == self._alpha[1]:
+        ``q`` against the same pose at the last command's arm angle. Shape (7,).
+
+        Also for ``method="none"``, whose fallbacks can move the arm angle (back towards
+        the preferred one): counted as task motion, that elbow motion got the task's
+        shorter stopping time and a smaller S_p than the split's, the evaluation's
+        (``evaluate_ssm``: scenario 833 of the 1000, "limited" commands 0.1-0.2 mm
+        closer inside S_p)."""
+        if alpha == self._alpha[1]:
             return np.zeros(7)
         q_task = self._ik(s_next, self._alpha[1])
         if q_task is None:  # the last arm angle does not reach the pose: all task motion
@@ -409,7 +415,7 @@ class Supervisor:
             return None
         robot, p, dt = self.robot, self.ssm, self.dt
         a1 = self._alpha[1]
-        q_task = self._ik(s_next, a1) if self._free else None
+        q_task = self._ik(s_next, a1)  # the split of every command (_alpha_part)
         t_stop = (rate / d_rate + 1.0) * dt if rate > 0.0 else 0.0
         before = self._before
         return self._kern.grid_search(
