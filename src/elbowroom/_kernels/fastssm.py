@@ -633,6 +633,26 @@ def command_rules(
 
 
 @_jit
+def stoppable(sep, s_p, qd, rate, max_acc, dt, veto_tol):
+    """``RateCheck.stoppable``: with the task moving (``rate > 0``) and a pair inside its
+    protective distance (``sep < s_p - veto_tol``), every joint speed ``|qd|`` is at
+    most ``max_acc * dt`` (the pose can be held at the next cycle)."""
+    if rate <= 0.0:
+        return True
+    inside = False
+    for i in range(sep.shape[0]):
+        for k in range(sep.shape[1]):
+            if sep[i, k] < s_p[i, k] - veto_tol:
+                inside = True
+    if not inside:
+        return True
+    for j in range(7):
+        if abs(qd[j]) > max_acc[j] * dt:
+            return False
+    return True
+
+
+@_jit
 def grid_search(
     times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref,
     order, qs, allowed, alphas, q_task, has_task, alpha_last, dt, s_next, rate, d_rate,
@@ -659,13 +679,16 @@ def grid_search(
             qd[j] = (q[j] - ref[j]) / dt
             if moving:
                 qd_alpha[j] = (q[j] - q_task[j]) / dt
-        code, _ = command_rules(
+        code, res = command_rules(
             times, poses, quats, rotvecs, duration, geom, config, lower, upper, ref,
             q, qd, qd_alpha, alphas[idx], alpha_last, dt, s_next, rate, d_rate, rate_last,
             t_stop, humans, radii, r_h, levers, max_acc, eta, v_h, t_r, intrusion, h_unc,
             r_unc, before_sep, before_sp, m_before, radius, r_min, r_max, veto_tol,
             plan_samples, lipschitz, hold_tol, entering_ok, zeros, False, free,
         )  # fmt: skip
+        if code >= 0 and not entering_ok and not stoppable(res[0], res[1], qd, rate, max_acc,
+                                                           dt, veto_tol):  # fmt: skip
+            continue
         if code == 1:
             return idx
         if code < 0:

@@ -54,8 +54,10 @@ class FinalCommand:
         4. ``"off_path"``: every joint braking at its acceleration limit.
 
         Safe: the robot's motion does not take it from S >= S_p to S < S_p (against
-        the current elements; 1, 2), and no pair that is inside its protective
-        distance at the command got there by the robot moving closer (1-3).
+        the current elements; 1, 2), no pair that is inside its protective
+        distance at the command got there by the robot moving closer (1-3), and
+        where the task moves a pair inside, the next cycle can hold the pose
+        (:meth:`~.rates.RateCheck.stoppable`; 1, 2).
         """
         sup = self.sup
         dt = sup.dt
@@ -71,6 +73,8 @@ class FinalCommand:
             )
             if fast is not None:  # compiled, the same rules
                 code, after = fast
+                if not entering_ok and code != 0 and not sup._rates.stoppable(q, rate, after):
+                    return False
                 if code >= 0:
                     return bool(code)
                 return sup._braking.elbow_stop_ok(
@@ -78,7 +82,7 @@ class FinalCommand:
                 )
             after = sup._sep(q, qd, rate, d_rate, extra, qd_alpha)
             if not entering_ok:
-                if not sup._sep_ok(after):
+                if not sup._sep_ok(after) or not sup._rates.stoppable(q, rate, after):
                     return False
             else:
                 inside = after.separation < after.protective - VETO_TOL
