@@ -202,3 +202,11 @@ def test_cli_ssm_bound(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "SSM throughput bound over 2 scenarios" in text
     assert (out / "ssm_bound.json").is_file()
+
+
+def test_worker_processes_give_the_same_rows():
+    from elbowroom.experiments.ssm_bound import evaluate_bound
+
+    one = evaluate_bound(2, seed=0, workers=1, n_samples=12, refine=10)
+    two = evaluate_bound(2, seed=0, workers=2, n_samples=12, refine=10)
+    assert one["rows"] == two["rows"] and one["summary"] == two["summary"]

@@ -52,7 +52,7 @@ from ..ssm.separation import arm_angle_part, separation
 from ..ssm.supervisor import HALTED
 from .randomized import random_scenario, scenario_seed
 
-__all__ = ["SSM_METHODS", "evaluate_ssm", "markdown_ssm_summary", "ssm_metrics"]
+__all__ = ["SSM_METHODS", "evaluate_ssm", "map_tasks", "markdown_ssm_summary", "ssm_metrics"]
 
 #: The supervised methods and their inner arm-angle method.
 SSM_METHODS = {"none+ssm": "none", "paper+ssm": "paper", "exact+ssm": "exact"}
@@ -230,20 +230,7 @@ def evaluate_ssm(
     children = scenario_seed(seed).spawn(n_scenarios)
     specs = [{"index": i, "seed": ss, "n_samples": n_samples, "dt": dt, "params": params}
              for i, ss in enumerate(children)]  # fmt: skip
-    results = []
-    if workers == 1:
-        for s in specs:
-            results.append(_task(s))
-            if progress:
-                progress(len(results), len(specs))
-    else:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(_task, s) for s in specs]):
-                results.append(fut.result())
-                if progress:
-                    progress(len(results), len(specs))
+    results = map_tasks(_task, specs, workers, progress)
     rows = [r for res in sorted(results, key=lambda x: x["index"]) for r in res["rows"]]
     summary = summarize(rows)
     wall = time.perf_counter() - t0
@@ -256,6 +243,27 @@ def evaluate_ssm(
     _write(out / "ssm.json", json.dumps(doc, indent=1, default=_plain))
     _write(out / "ssm.md", markdown_ssm_summary(summary) + "\n")
     return {"rows": rows, "summary": summary, "wall_time_s": wall}
+
+
+def map_tasks(task, specs: list, workers: int, progress=None) -> list:
+    """``task(spec)`` for every spec, in this process (``workers`` <= 1) or in a pool of
+    worker processes (``task`` a module-level function); results in completion order,
+    ``progress(done, total)`` after each."""
+    results: list = []
+    if workers <= 1:
+        for spec in specs:
+            results.append(task(spec))
+            if progress:
+                progress(len(results), len(specs))
+        return results
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for fut in as_completed([pool.submit(task, spec) for spec in specs]):
+            results.append(fut.result())
+            if progress:
+                progress(len(results), len(specs))
+    return results
 
 
 def _plain(x):

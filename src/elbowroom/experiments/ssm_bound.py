@@ -58,7 +58,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from ..errors import InputError
 from ..safety.geometry import _segment_segment
 from ..ssm.parameters import SSMParameters
-from .evaluate_ssm import CLOSER_TOL, WRIST_FLANGE  # the evaluation's rule, the same link
+from .evaluate_ssm import CLOSER_TOL, WRIST_FLANGE, map_tasks  # the evaluation's rule
 from .scenarios import Scenario
 
 __all__ = [
@@ -286,20 +286,7 @@ def evaluate_bound(
          "refine": refine}
         for i, ss in enumerate(scenario_seed(seed).spawn(n_scenarios))
     ]  # fmt: skip
-    rows = []
-    if workers <= 1:
-        for spec in specs:
-            rows.append(_bound_task(spec))
-            if progress:
-                progress(len(rows), len(specs))
-    else:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(_bound_task, s) for s in specs]):
-                rows.append(fut.result())
-                if progress:
-                    progress(len(rows), len(specs))
+    rows = map_tasks(_bound_task, specs, workers, progress)
     rows.sort(key=lambda r: r["scenario"])
     total = math.fsum(r["loss_bound"] for r in rows)
     summary = {
