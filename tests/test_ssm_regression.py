@@ -64,7 +64,8 @@ def supervised_outputs(scene: int, params: str, steps: int, method: str) -> dict
         sc.robot, sc.dt, sc.pole, sc.safety, method, preferred=sc.preferred,
         config=sc.config, hardware_stage=False,
     )  # fmt: skip
-    sup = Supervisor(ref, TaskPath.from_scenario(sc), PARAMETERS[params])
+    # recorded with the robot already at full rate at the start
+    sup = Supervisor(ref, TaskPath.from_scenario(sc), PARAMETERS[params], initial_rate=1.0)
     rad = sc.obstacle_radius
     out_steps = []
     for k in range(steps):

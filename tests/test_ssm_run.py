@@ -26,7 +26,7 @@ def empty_scenario():
 
 def test_run_ssm_without_people_is_the_nominal_task(empty_scenario, tmp_path):
     sc = empty_scenario
-    rec = elbowroom.run(sc, "none", ssm=True)
+    rec = elbowroom.run(sc, "none", ssm=True, initial_rate=1.0)  # already moving
     np.testing.assert_allclose(rec.progress, sc.times, atol=1e-12)
     np.testing.assert_allclose(rec.rate, 1.0, atol=RATE_TOL)
     assert np.all(rec.stop == RUNNING)

@@ -32,6 +32,7 @@ P = SSMParameters()
 LIMIT_TOL = 1e-9  # relative, as the supervisor's own check (rounding only)
 SAMPLING = 2e-3  # dense sampling of the capsule axes, m
 REST = 1e-12  # rad/s: "at rest"
+RATE_TOL = 1e-9  # rates are computed in float arithmetic: rounding only
 Q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
 
 
@@ -174,6 +175,10 @@ def test_hand_at_wrist_protective_stop_and_hysteresis():
     assert rates[k_res:].max() == 1.0
 
 
+#: When the forearm of the elbow test appears, s.
+HAND_AT = 0.5
+
+
 def _elbow_hand_run(method):
     path = _line_path(0.15, 4.0)
     sup = Supervisor(_reference(method), path, P)
@@ -181,7 +186,7 @@ def _elbow_hand_run(method):
     hand = None
     for k in range(60):
         t = k * DT
-        if t >= 0.5 and hand is None:
+        if t >= HAND_AT and hand is None:
             elbow = ROBOT.key_points(sup._q)[1]
             hand = elbow + np.array([[0.0, 0.0, 0.12], [0.0, 0.25, 0.12]])
         res.append(sup.step(np.empty((0, 2, 3)) if hand is None else hand[None], t))
@@ -196,7 +201,8 @@ def test_elbow_keeps_escaping_while_flange_stopped():
     free, _ = _elbow_hand_run("exact")
     for res in (rigid, free):
         _assert_within_limits([r.q for r in res])
-    halted = [r for r in free if r.rate == 0.0]
+    # (after the hand appears: the runs start at rest, rate 0 at the first cycle)
+    halted = [r for k, r in enumerate(free) if k * DT >= HAND_AT and r.rate == 0.0]
     assert len(halted) >= 10
     flanges = np.array([ROBOT.fk(r.q)[:3, 3] for r in halted])
     assert np.abs(flanges - flanges[0]).max() <= 1e-9  # the flange stays
@@ -204,7 +210,7 @@ def test_elbow_keeps_escaping_while_flange_stopped():
     assert np.ptp(alphas) > 0.1  # the elbow moves
     d = [_dense_separation(r.q, hand[None]).min() for r in halted]
     assert d[-1] > d[0] + 0.05  # away from the hand
-    still = [r for r in rigid if r.rate == 0.0]
+    still = [r for k, r in enumerate(rigid) if k * DT >= HAND_AT and r.rate == 0.0]
     assert len(still) >= 10 and all(np.all(np.abs(r.qd) <= REST) for r in still[3:])
     assert free[-1].progress >= rigid[-1].progress
 
@@ -225,13 +231,32 @@ def test_path_into_a_joint_limit_stops_inside():
 
 
 def test_progress_equals_time_without_people():
+    # Already moving at the start: the nominal task.
+    sc = random_scenario(3, n_samples=60)
+    sc = sc.replace(obstacles=np.empty((sc.n_steps, 0, 2, 3)))
+    for method in ("none", "exact"):
+        run = run_supervised(sc, method, initial_rate=1.0)
+        np.testing.assert_allclose(run.progress, sc.times, atol=1e-12)
+        assert run.throughput == pytest.approx(1.0, abs=1e-12)
+        assert np.all(run.rate == 1.0) and np.all(run.stop == RUNNING)
+
+
+def test_start_at_rest_without_people_ramps_up_to_the_nominal_rate():
+    # The default start: at rest; the rate rises every cycle (by at most the rate step
+    # the acceleration limits allow) to 1 and stays there, never stopped.
     sc = random_scenario(3, n_samples=60)
     sc = sc.replace(obstacles=np.empty((sc.n_steps, 0, 2, 3)))
     for method in ("none", "exact"):
         run = run_supervised(sc, method)
-        np.testing.assert_allclose(run.progress, sc.times, atol=1e-12)
-        assert run.throughput == pytest.approx(1.0, abs=1e-12)
-        assert np.all(run.rate == 1.0) and np.all(run.stop == RUNNING)
+        assert run.rate[0] == 0.0 and run.progress[0] == 0.0
+        assert np.all(np.diff(run.rate) > -RATE_TOL)
+        assert run.rate[-1] == pytest.approx(1.0, abs=RATE_TOL)
+        assert np.all(run.progress <= sc.times + 1e-12) and np.all(run.stop == RUNNING)
+        ramp = int(np.argmax(run.rate >= 1.0 - RATE_TOL))
+        assert 1 < ramp < sc.n_steps // 2
+        np.testing.assert_allclose(np.diff(run.progress[ramp:]), sc.dt, atol=1e-12)
+        _assert_within_limits(run.q)
+        assert 0.0 < 1.0 - run.throughput < ramp * sc.dt / sc.times[-1]
 
 
 def test_stale_data_stops():

@@ -8,7 +8,9 @@ whose samples were not forced by the start (docs/ssm/evaluate_1000.md):
   supervisor counted that elbow motion as task motion, S_p 0.376 m);
 - scenario 675, every method, cycle 31: the wrist-flange link at full rate inside S_p
   receding by 5e-5 m per cycle; the person's next frame turned the path towards them
-  and the stop at the acceleration limits still moved it 0.03 mm closer.
+  and the stop at the acceleration limits still moved it 0.03 mm closer; started at rest
+  (the default since), cycle 31 again: the protective stop's first-order rate floor
+  (0.0027) moved it 2.3e-7 m closer where holding the pose was admissible.
 
 The criterion is recomputed from the commands and the scenario's elements only
 (``evaluate_ssm._pairs``, ``CLOSER_TOL``), not from the supervisor's flags.
@@ -29,15 +31,16 @@ from elbowroom.ssm.separation import arm_angle_part
 N_SCENARIOS, SAMPLES, DT = 1000, 300, 0.05
 
 
-def supervised_q(scene: int, method: str, cycles: int):
+def supervised_q(scene: int, method: str, cycles: int, initial_rate: float = 1.0):
     """The scenario and the first ``cycles`` commands (cycles, 7) of its supervised run
-    (as ``run_supervised``: default parameters, initial rate 1)."""
+    (as ``run_supervised``: default parameters; initial rate 1 as in the run of
+    docs/ssm/evaluate_1000.md unless given)."""
     sc = random_scenario(scenario_seed(0).spawn(N_SCENARIOS)[scene], SAMPLES, DT)
     ref = Avoider(
         sc.robot, sc.dt, sc.pole, sc.safety, method, preferred=sc.preferred,
         config=sc.config, hardware_stage=False,
     )  # fmt: skip
-    sup = Supervisor(ref, TaskPath.from_scenario(sc), SSMParameters())
+    sup = Supervisor(ref, TaskPath.from_scenario(sc), SSMParameters(), initial_rate=initial_rate)
     rad = sc.obstacle_radius
     q = []
     for k in range(cycles):
@@ -68,8 +71,12 @@ def test_halted_rigid_elbow_fallback_does_not_approach():
     assert bad == []
 
 
+@pytest.mark.parametrize("initial_rate", [1.0, 0.0])
 @pytest.mark.parametrize("method", ["none", "paper", "exact"])
-def test_task_inside_protective_distance_can_stop_in_time(method):
-    sc, q = supervised_q(675, method, 40)
+def test_task_inside_protective_distance_can_stop_in_time(method, initial_rate):
+    # Started at rest, the run reaches cycle 31 at rate 0.61 with every joint slow enough
+    # to stop within a cycle; the protective stop's rate floor (0.0027) still moved the
+    # wrist-flange link 2.3e-7 m closer until the stop took rate 0 where it is admissible.
+    sc, q = supervised_q(675, method, 40, initial_rate)
     bad = [k for k in range(2, 40) if towards_inside(sc, q, k)]
     assert bad == []

@@ -367,7 +367,8 @@ def run(
     With ``ssm`` (True for the defaults, or an :class:`~elbowroom.ssm.SSMParameters`)
     the run is supervised by speed and separation monitoring
     (:func:`elbowroom.ssm.driver.run_record`): the record has ``progress``, ``rate``,
-    ``separation``, ``protective`` and ``stop``.
+    ``separation``, ``protective`` and ``stop``; it starts at rest unless
+    ``initial_rate`` (in [0, 1], passed on) says otherwise.
     """
     _check_elements(scenario)
     if ssm is not None and ssm is not False:

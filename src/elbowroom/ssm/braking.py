@@ -186,10 +186,17 @@ class BrakingPlan:
         return True
 
     def brake_rate(self, r_lo: float, d_rate: float, alpha: float) -> float:
-        """The rate of a protective stop's cycle: the lowest rate down to
+        """The rate of a protective stop's cycle: 0 where holding the pose at ``alpha``
+        is within every joint limit, else the lowest rate down to
         ``rate - d_rate / braking_share`` (the joints' whole acceleration limits, not
         the share the planned rate changes use) whose command at ``alpha`` is within
-        every joint limit, else ``r_lo``; :data:`BRAKE_BISECTIONS` steps."""
+        every joint limit, else ``r_lo``; :data:`BRAKE_BISECTIONS` steps.
+
+        ``d_rate`` is a first-order bound along the path, so the true limits can allow
+        more: a pair moving inside S_p at a speed from which every joint can stop within
+        one cycle (:meth:`~.rates.RateCheck.stoppable`) must then stop at once, not at
+        the floor (scenario 675 started at rest: a rate floor of 0.0027 moved the
+        wrist-flange link 2.3e-7 m closer to the person)."""
         sup = self.sup
         if r_lo <= 0.0:
             return 0.0
@@ -199,6 +206,8 @@ class BrakingPlan:
             q = sup._ik(min(sup._s + rate * sup.dt, sup.path.duration), alpha)
             return q is not None and admissible(sup.robot, q, sup._q, sup._qd, sup.dt)[0]
 
+        if floor > 0.0 and fits(0.0):
+            return 0.0
         if fits(floor):
             return floor
         lo, hi = floor, r_lo

@@ -72,7 +72,7 @@ def run_supervised(
     method: str = "exact",
     ssm: SSMParameters | None = None,
     *,
-    initial_rate: float = 1.0,
+    initial_rate: float = 0.0,
     **avoider_options,
 ) -> SupervisedRun:
     """Run ``scenario`` under speed and separation monitoring.
@@ -84,7 +84,8 @@ def run_supervised(
     ssm : SSMParameters, optional
         Default ``SSMParameters()``.
     initial_rate : float
-        Rate at the first sample (1: on the nominal trajectory).
+        Rate at the first sample (default 0: at rest, as a real task starts; 1: already
+        on the nominal trajectory).
     **avoider_options
         Passed to :class:`~elbowroom.Avoider`.
     """
@@ -132,15 +133,23 @@ def _loop(scenario, method, ssm, initial_rate, avoider_options):
     return steps, time.perf_counter() - t0, path
 
 
-def run_record(scenario, method: str = "exact", ssm: SSMParameters | None = None, **options):
+def run_record(
+    scenario,
+    method: str = "exact",
+    ssm: SSMParameters | None = None,
+    *,
+    initial_rate: float = 0.0,
+    **options,
+):
     """``scenario`` supervised, as an :class:`~elbowroom.RunRecord` with the optional
     arrays ``progress``, ``rate``, ``separation``, ``protective``, ``stop`` (what
-    ``elbowroom.run(scenario, method, ssm=...)`` returns). ``poses`` are the path's
+    ``elbowroom.run(scenario, method, ssm=...)`` returns; ``initial_rate`` as
+    :func:`run_supervised`, at rest by default). ``poses`` are the path's
     poses at the progress reached; the arm-angle columns are the reference's."""
     from ..experiments.simulation import _finish
 
     ssm = SSMParameters() if ssm is None else ssm
-    steps, runtime, path = _loop(scenario, method, ssm, 1.0, options)
+    steps, runtime, path = _loop(scenario, method, ssm, initial_rate, options)
     refs = [r.reference for r in steps]
     arr = {
         k: np.asarray([getattr(x, k) for x in refs])

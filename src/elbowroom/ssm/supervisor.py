@@ -190,8 +190,10 @@ class Supervisor:
         The task's poses as a function of task time.
     ssm : SSMParameters
     initial_rate : float
-        Rate at the first cycle, in [0, 1] (default 1: the robot is on its nominal
-        trajectory, moving; 0: at rest).
+        Rate at the first cycle, in [0, 1] (default 0: the robot starts at rest, as a
+        real task does; 1: already moving on its nominal trajectory, which a person
+        inside S_p at the start makes a state no braking can leave without
+        approaching them).
     obstacle_timeout, max_range, min_confidence : float
         Input contract as :class:`~elbowroom.Avoider` (defaults the same).
     """
@@ -202,7 +204,7 @@ class Supervisor:
         path: TaskPath,
         ssm: SSMParameters | None = None,
         *,
-        initial_rate: float = 1.0,
+        initial_rate: float = 0.0,
         obstacle_timeout: float = OBSTACLE_TIMEOUT,
         max_range: float = MAX_RANGE,
         min_confidence: float = 0.0,
