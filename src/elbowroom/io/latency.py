@@ -45,7 +45,7 @@ __all__ = [
     "inflated_volume",
 ]
 
-#: ISO 13855 approach speed of the hand and arm, m/s (NOTES section 6).
+#: ISO 13855 approach speed of the hand and arm, m/s (docs/ssm/sources.md).
 HUMAN_SPEED = 2.0
 #: Bound on the change of a hand's velocity, m/s^2, for the prediction's uncertainty.
 #: Not from a standard: a hand that reverses a 2 m/s approach within 0.4 s. Configure

@@ -9,7 +9,7 @@ and :meth:`Robot.config <elbowroom.Robot.config>`.
 Definitions used, with where each comes from
 --------------------------------------------
 E1
-    The angle of joint A3, rad. Quoted publicly for the LBR (project NOTES section 6).
+    The angle of joint A3, rad. Quoted publicly for the LBR (docs/ssm/sources.md).
     iiwa_stack's ``iiwa_msgs/RedundancyInformation.msg`` says "Specifies Angle of the
     elbow joint"; of the joints near the elbow only A3 is redundant (A4 is fixed by the
     pose: the shoulder-wrist distance), so a redundancy parameter can only be A3.

@@ -12,7 +12,7 @@ and the supervisor's stop and resume logic use. Defaults and their sources:
 field                default   source / reason
 ===================  ========  ======================================================
 reaction_time T_r    0.15 s    CNR-STIIMA-IRAS/ssm_safety's default reaction time
-                               (NOTES section 6); must cover the sensing latency plus
+                               (docs/ssm/sources.md); must cover the sensing latency plus
                                one control cycle (the supervisor reacts one cycle late)
 human_speed v_h      2.0 m/s   ISO 13855 hand and arm approach speed
                                (:data:`HAND_ARM_SPEED`; walking: :data:`WALKING_SPEED`
