@@ -303,3 +303,28 @@ def test_exact_method_is_deterministic():
     a, b = run(sc, "exact"), run(sc, "exact")
     for name in ("q", "alpha_f", "margin", "clearance", "feasible", "status"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+SSM_RUN = ROOT / "docs" / "ssm" / "evaluate_1000_rest" / "ssm.json"
+
+
+def test_ssm_table_is_the_committed_1000_scenario_run():
+    # The README's SSM table (`evaluate --ssm --scenarios 1000 --seed 0`) against the
+    # committed run's summary, and that summary against its 3000 rows.
+    run = json.loads(SSM_RUN.read_text())
+    assert (run["scenarios"], run["samples"], run["seed"]) == (1000, 300, 0)
+    for s in run["summary"]:
+        rows = [r for r in run["rows"] if r["method"] == s["method"]]
+        assert len(rows) == 1000
+        for key in ("towards_inside", "negative_towards", "outside_limits", "nan_count"):
+            assert sum(r[key] for r in rows) == s[key] == 0
+        assert sum(r["lost"] for r in rows) == pytest.approx(s["lost_sum"], abs=1e-9)
+        line = re.search(rf"^\| {re.escape(s['method'])} \| (.*)\|$", README, re.M)
+        assert line is not None, s["method"]
+        cells = [c.strip() for c in line.group(1).split("|")]
+        assert cells[:2] == ["0", "0"]
+        assert cells[2] == f"{100 * s['stopped_share']:.1f} %"
+        assert cells[3] == f"{s['mean_throughput']:.3f}"
+        assert cells[4] == f"{s['lost_sum']:.2f}"
+        assert cells[5] == f"{s['wrist_forced_loss_sum']:.2f}"
+        assert cells[6] == "0" and cells[-1] == "0"
