@@ -150,3 +150,50 @@ def test_metrics_throughput_and_summary(empty_scenario):
     summary = summarize(rows)
     assert [s["lost_sum"] for s in summary] == pytest.approx([1.0 - m["throughput"]] * 3)
     assert "NOT met" in markdown_ssm_summary(summary)  # equal losses: ratio 1 > 1/3
+
+
+def test_cli_evaluate_ssm_writes_its_files_and_keeps_a_users(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from elbowroom.cli import main
+
+    out = tmp_path / "ssm"
+    args = ["evaluate", "--ssm", "--scenarios", "1", "--samples", "40", "--workers", "1",
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    assert "ssm.json, ssm.md, ssm.png in" in capsys.readouterr().out
+    assert {p.name for p in out.iterdir()} == {"ssm.json", "ssm.md", "ssm.png"}
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "ssm.md").write_text("my notes")
+    assert main([*args[:-1], str(mine)]) == 2
+    err = capsys.readouterr().err
+    assert "is not empty (1 entries); pass --overwrite" in err
+    assert "the files of this run's names are replaced, other files are kept" in err
+    assert (mine / "ssm.md").read_text() == "my notes"
+    assert main([*args[:-1], str(mine), "--overwrite"]) == 0
+    assert (mine / "ssm.md").read_text().startswith("| method |")
+
+
+def test_ssm_evaluation_plot_and_its_errors(tmp_path):
+    pytest.importorskip("matplotlib")
+    from elbowroom.viz.ssm_plots import save_ssm_evaluation_figure, ssm_evaluation
+
+    rows = [{"scenario": i, "method": m, "lost": x}
+            for i, (a, b) in enumerate([(1.0, 0.5), (0.6, 0.2)])
+            for m, x in (("none+ssm", a), ("exact+ssm", b))]  # fmt: skip
+    bound = [{"scenario": 1, "loss_bound": 0.1}, {"scenario": 0, "loss_bound": 0.3}]
+    ax_c, ax_b = ssm_evaluation(rows, bound)
+    heights = [p.get_height() for p in ax_b.patches]
+    np.testing.assert_allclose(heights, [1.6, 0.7])  # the losses summed per method
+    labels = [t.get_text() for t in ax_b.get_legend().get_texts()]
+    assert labels == ["target: none+ssm / 3 = 0.5", "bound: least loss of any compliant run = 0.4"]
+    # ECDF of the throughput: per method (and the bound), sorted.
+    np.testing.assert_allclose(ax_c.lines[0].get_xdata(), [0.0, 0.4])
+    np.testing.assert_allclose(ax_c.lines[2].get_xdata(), [0.7, 0.9])
+    assert save_ssm_evaluation_figure(rows, tmp_path / "e.png", bound).stat().st_size > 0
+    with pytest.raises(InputError, match="rows: empty"):
+        ssm_evaluation([])
+    with pytest.raises(InputError, match="rows: expected evaluate --ssm rows"):
+        ssm_evaluation([{"method": "none+ssm"}])
+    with pytest.raises(InputError, match="bound_rows: 1 scenarios, the rows have 2"):
+        ssm_evaluation(rows, bound[:1])

@@ -117,8 +117,13 @@ def previous_outputs(out: Path) -> list[str]:
     return [n for n in listed if isinstance(n, str) and n and Path(n).name == n and n != ".."]
 
 
-def check_run_folder(out, overwrite: bool) -> None:
-    """Refuse a non-empty output folder unless ``overwrite`` (the user's files are safe).
+def check_run_folder(
+    out,
+    overwrite: bool,
+    replaces: str = "files the previous run's summary.json lists are removed",
+) -> None:
+    """Refuse a non-empty output folder unless ``overwrite`` (the user's files are safe);
+    ``replaces`` says in the error what ``--overwrite`` does to the folder.
 
     Raises
     ------
@@ -134,8 +139,7 @@ def check_run_folder(out, overwrite: bool) -> None:
             what = "a previous run" if (out / SUMMARY).is_file() else f"{len(entries)} entries"
             raise InputError(
                 f"--out: {str(out)!r} is not empty ({what}); pass --overwrite to replace the"
-                " run in it (files the previous run's summary.json lists are removed), or"
-                " choose another folder"
+                f" run in it ({replaces}), or choose another folder"
             )
 
 

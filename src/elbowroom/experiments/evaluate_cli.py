@@ -115,6 +115,12 @@ def register(subparsers) -> None:
         " (default: through it, the executed commands within the joint acceleration and"
         " jerk limits; hindsight and the oracle never run through it)",
     )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a non-empty --out folder, replacing the files of the same names"
+        " (default: refuse it, so that no file there is replaced)",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_cmd_evaluate)  # fmt: skip
 
@@ -137,8 +143,16 @@ def _int_at_least(low: int, high: int | None = None):
 _non_negative = _int_at_least(0)
 
 
+#: What ``evaluate --overwrite`` does to a non-empty ``--out`` folder.
+_REPLACES = "the files of this run's names are replaced, other files are kept"
+
+
 def _cmd_evaluate(args) -> int:
+    from .._atomic import check_run_folder
+
     say = (lambda *a: None) if args.quiet else print
+    # Before any scenario runs: a user's files in --out are never replaced unasked.
+    check_run_folder(args.out, getattr(args, "overwrite", False), _REPLACES)
     if args.robots != 1:
         return _cmd_evaluate_cells(args, say)
     workers = args.workers or min(os.cpu_count() or 1, args.scenarios)
@@ -210,7 +224,8 @@ def _cmd_evaluate_ssm(args, say, workers) -> int:
     res = evaluate_ssm(args.scenarios, args.seed, workers, args.out, args.samples,
                        progress=progress, params=params)  # fmt: skip
     say(markdown_ssm_summary(res["summary"]))
-    say(f"ssm.json, ssm.md in {args.out} ({res['wall_time_s']:.1f} s)")
+    names = ", ".join(f.name for f in res["files"])
+    say(f"{names} in {args.out} ({res['wall_time_s']:.1f} s)")
     return 0
 
 

@@ -37,6 +37,7 @@ S_p from :func:`elbowroom.ssm.separation.separation` with the element's capsule 
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import time
 from pathlib import Path
@@ -216,11 +217,13 @@ def markdown_ssm_summary(summary: list[dict]) -> str:
 def evaluate_ssm(
     n_scenarios: int, seed: int = 0, workers: int = 1, out_dir="out/evaluate",
     n_samples: int | None = None, dt: float | None = None, progress=None,
-    params: SSMParameters | None = None,
+    params: SSMParameters | None = None, plots: bool = True,
 ) -> dict:  # fmt: skip
-    """Run :data:`SSM_METHODS` on ``n_scenarios`` random scenarios; write ssm.json and
-    ssm.md into ``out_dir`` (atomically); return {"rows", "summary", "wall_time_s"}.
-    ``params``: the SSM parameters (default ``SSMParameters()``)."""
+    """Run :data:`SSM_METHODS` on ``n_scenarios`` random scenarios; write ssm.json,
+    ssm.md and (``plots``, with matplotlib) ssm.png
+    (:func:`~elbowroom.viz.ssm_plots.ssm_evaluation`) into ``out_dir`` (atomically);
+    return {"rows", "summary", "wall_time_s", "files"}. ``params``: the SSM parameters
+    (default ``SSMParameters()``)."""
     params = SSMParameters() if params is None else params
     from .randomized import DEFAULT_DT, DEFAULT_SAMPLES
 
@@ -242,7 +245,12 @@ def evaluate_ssm(
            "summary": summary, "rows": rows, "wall_time_s": wall}  # fmt: skip
     _write(out / "ssm.json", json.dumps(doc, indent=1, default=_plain))
     _write(out / "ssm.md", markdown_ssm_summary(summary) + "\n")
-    return {"rows": rows, "summary": summary, "wall_time_s": wall}
+    files = [out / "ssm.json", out / "ssm.md"]
+    if plots and importlib.util.find_spec("matplotlib") is not None:
+        from ..viz.ssm_plots import save_ssm_evaluation_figure
+
+        files.append(save_ssm_evaluation_figure(rows, out / "ssm.png"))
+    return {"rows": rows, "summary": summary, "wall_time_s": wall, "files": files}
 
 
 def map_tasks(task, specs: list, workers: int, progress=None) -> list:
