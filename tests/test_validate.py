@@ -15,7 +15,7 @@ from elbowroom.experiments.simulation import run_batch
 pybullet = pytest.importorskip("pybullet", reason="pybullet (extra 'validation') is not installed")
 pybullet_data = pytest.importorskip("pybullet_data", reason="pybullet_data is not installed")
 
-from elbowroom.validation import _bullet  # noqa: E402
+from elbowroom.validation import _bullet, command, render  # noqa: E402
 from elbowroom.validation import replay as validate  # noqa: E402
 
 #: Tracking required of a replay whose speed limits do not bind (the issue's bound).
@@ -177,26 +177,26 @@ def test_argument_errors():
 
 
 def test_renders(short_run, tmp_path):
-    paths = validate.render_real(short_run, [0, 30], tmp_path, width=160, height=120)
+    paths = render.render_real(short_run, [0, 30], tmp_path, width=160, height=120)
     assert [p.name for p in paths] == ["real_0000.png", "real_0030.png"]
     import imageio.v3 as iio
 
     img = iio.imread(paths[1])
     assert img.ndim == 3 and img.shape[1] == 160
     assert img.std() > 10  # not a blank frame
-    gif = validate.real_animation(short_run, tmp_path / "a.gif", 20, width=96, height=72)
+    gif = render.real_animation(short_run, tmp_path / "a.gif", 20, width=96, height=72)
     assert gif.is_file()
     with pytest.raises(InputError, match="iterations: expected indices"):
-        validate.render_real(short_run, [SHORT], tmp_path)
+        render.render_real(short_run, [SHORT], tmp_path)
     with pytest.raises(InputError, match="stride: expected an integer >= 1"):
-        validate.real_animation(short_run, tmp_path / "a.gif", 0)
+        render.real_animation(short_run, tmp_path / "a.gif", 0)
     with pytest.raises(InputError, match=r"path: expected a \.gif or \.mp4"):
-        validate.real_animation(short_run, tmp_path / "a.avi", 5)
+        render.real_animation(short_run, tmp_path / "a.avi", 5)
 
 
 def _parser():
     parser = argparse.ArgumentParser(prog="elbowroom")
-    validate.register(parser.add_subparsers(dest="command"))
+    command.register(parser.add_subparsers(dest="command"))
     return parser
 
 
@@ -210,6 +210,11 @@ def test_cli(short_run, tmp_path, capsys):
     bad = _parser().parse_args(["validate", str(tmp_path / "missing.npz")])
     assert bad.func(bad) == 2
     assert "run: expected" in capsys.readouterr().err
-    bad = _parser().parse_args(["validate", str(path), "--iterations", "a,b"])
+    again = _parser().parse_args(["validate", str(path), "--stride", "0"])
+    assert again.func(again) == 2  # the folder holds the first run: refused, kept
+    err = capsys.readouterr().err
+    assert "validation' is not empty" in err and "pass --overwrite" in err
+    assert (tmp_path / "validation" / "real_0003.png").is_file()
+    bad = _parser().parse_args(["validate", str(path), "--iterations", "a,b", "--overwrite"])
     assert bad.func(bad) == 2
     assert "--iterations" in capsys.readouterr().err

@@ -35,7 +35,7 @@ __all__ = ["DEFAULT_POLES", "EXTENSIONS", "build_parser", "main"]
 
 #: Modules that may add subcommands (``register(subparsers)``), imported when the parser is built.
 EXTENSIONS = (
-    "elbowroom.validation.replay",
+    "elbowroom.validation.command",
     "elbowroom.viz.viewer",
     "elbowroom.experiments.evaluate_cli",
 )

@@ -1,8 +1,9 @@
-r"""Validation on the real iiwa model: replay in PyBullet, mesh-level clearance, limits, renders.
+r"""Validation on the real iiwa model: replay in PyBullet, mesh-level clearance, limits.
 
-Size: about 950 lines, kept in one module because the replay and everything measured
-on it (tracking, limits, mesh distances, renders, the CLI handler) share one PyBullet
-session and its link naming; the physics replay is apart (:mod:`~elbowroom.validation.dynamic`).
+The outputs are written by :mod:`~elbowroom.validation.outputs`, the renders made by
+:mod:`~elbowroom.validation.render`, the ``validate`` command is
+:mod:`~elbowroom.validation.command`, and the physics replay is
+:mod:`~elbowroom.validation.dynamic`.
 
 Our kinematics and safety volume are models. This module replays a run on
 pybullet_data's ``kuka_iiwa/model.urdf`` (LBR iiwa 14 R820 geometry, the real
@@ -49,17 +50,16 @@ Outputs (when ``out_dir`` is given): ``validation.json``, ``links.csv`` and
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._atomic import atomic_path, write_text
 from .._checks import as_float_array, positive_scalar
 from ..errors import InputError
 from ..kinematics.robot import URDF_LINK7_OFFSET, Robot
+from .outputs import write_outputs
 
 __all__ = [
     "ARM_RADIUS",
@@ -67,9 +67,6 @@ __all__ = [
     "THRESHOLD",
     "Replay",
     "load_run",
-    "real_animation",
-    "register",
-    "render_real",
     "replay",
     "resolve_joints",
     "validate_run",
@@ -339,28 +336,12 @@ def _present(obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return parked, missing
 
 
-def _jsonable(value):
-    """``value`` with non-finite floats as None (JSON has no inf: an absent distance)."""
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _median_finite(a: np.ndarray, b: np.ndarray) -> float | None:
     """Median of the finite entries of a - b (inf - inf where obstacles are missing), or None."""
     with np.errstate(invalid="ignore"):
         x = a - b
     x = x[np.isfinite(x)]
     return round(float(np.median(x)), 6) if x.size else None
-
-
-def _savefig(fig, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
 
 
 def _pose_errors(achieved: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -504,7 +485,7 @@ def validate_run(
         out["mesh"] = None
         notes.append("the run has no obstacles: no mesh distances")
     if out_dir is not None:
-        out["files"] = _write_outputs(Path(out_dir), out, rows, arrays)
+        out["files"] = write_outputs(Path(out_dir), out, rows, arrays)
     return out
 
 
@@ -582,390 +563,3 @@ def _mesh_summary(record, robot, rep: Replay, radius, threshold, t, obstacles, m
         "closest_on_obstacle": rep.on_obstacle[i_min],
     }
     return mesh, rows, arrays
-
-
-# --------------------------------------------------------------------------- outputs
-
-
-def _write_outputs(out: Path, result: dict, rows: list[dict], arrays: dict) -> list[str]:
-    out.mkdir(parents=True, exist_ok=True)
-    files = ["validation.json", "validation.npz"]
-    with atomic_path(out / "validation.npz") as tmp, tmp.open("wb") as fh:
-        np.savez_compressed(fh, **arrays)
-    if rows:
-        import csv
-
-        with atomic_path(out / "links.csv") as tmp, tmp.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        cols = list(rows[0])
-        lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-        lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
-        write_text(out / "links.md", "\n".join(lines) + "\n")
-        files += ["links.csv", "links.md"]
-    files += _plots(out, result, arrays)
-    result["files"] = files
-    write_text(out / "validation.json", json.dumps(_jsonable(result), indent=2, allow_nan=False))
-    return files
-
-
-def _plots(out: Path, result: dict, arrays: dict) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ._bullet import LINK_NAMES
-
-    t = arrays["t"]
-    files = []
-    if "mesh_distance" in arrays:
-        per_link = arrays["mesh_distance"].min(axis=2)
-        fig, ax = plt.subplots(figsize=(10, 4.5))
-        cmap = plt.get_cmap("viridis")
-        for li, name in enumerate(LINK_NAMES):
-            ax.plot(
-                t, per_link[:, li] * 1e3, lw=1.0, color=cmap(li / (len(LINK_NAMES) - 1)), label=name
-            )
-        ax.axhline(0.0, color="red", lw=1.0)
-        thr = result["settings"]["threshold_m"]
-        ax.axhline(thr * 1e3, color="red", lw=0.8, ls="--", label=f"{thr * 1e3:g} mm")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("mesh distance to nearest human arm (mm)")
-        ax.set_ylim(bottom=min(-20.0, float(per_link.min()) * 1e3 - 10.0), top=600.0)
-        ax.set_title(
-            f"Link-capsule distance on the URDF robot (capsule radius "
-            f"{result['settings']['capsule_radius_m'] * 1e3:g} mm)"
-        )
-        ax.legend(ncol=5, fontsize=8, loc="upper right")
-        fig.tight_layout()
-        _savefig(fig, out / "mesh_distance.png")
-        plt.close(fig)
-        fig, ax = plt.subplots(figsize=(5.5, 5))
-        overall = per_link.min(axis=1)
-        ax.scatter(arrays["margin"] * 1e3, overall * 1e3, s=5, c=t, cmap="viridis")
-        lim = [
-            min(arrays["margin"].min(), overall.min()) * 1e3 - 10,
-            max(arrays["margin"].max(), overall.max()) * 1e3 + 10,
-        ]
-        ax.plot(lim, lim, color="grey", lw=0.8, ls=":", label="mesh = margin")
-        ax.axhline(0.0, color="red", lw=0.8)
-        ax.axvline(0.0, color="black", lw=0.8)
-        ax.set_xlabel("safety-volume margin (mm)")
-        ax.set_ylabel("mesh distance, all links (mm)")
-        ax.set_title("Cones vs meshes (colour: time)")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        _savefig(fig, out / "margin_vs_mesh.png")
-        plt.close(fig)
-        files += ["mesh_distance.png", "margin_vs_mesh.png"]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
-    floor = 1e-9  # log axis floor: errors below 1 nm are shown at 1 nm
-    axes[0].semilogy(t, np.maximum(arrays["position_error"], floor), lw=1.0, label="position (m)")
-    axes[0].semilogy(t, np.maximum(arrays["rotation_error"], floor), lw=1.0, label="rotation (rad)")
-    axes[0].set_ylabel("flange tracking error")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title("Achieved flange pose vs target on the URDF robot")
-    q = arrays["q_commanded"]
-    dq = np.zeros_like(q)
-    dq[1:] = np.abs(np.diff(q, axis=0)) / result["dt_s"]
-    vmax = arrays["max_speed"]
-    for j in range(7):
-        axes[1].plot(t, dq[:, j] / vmax[j], lw=0.8, label=f"A{j + 1}")
-    axes[1].axhline(1.0, color="red", lw=0.8)
-    axes[1].set_ylabel("commanded speed / limit")
-    axes[1].set_xlabel("t (s)")
-    axes[1].legend(ncol=7, fontsize=7)
-    fig.tight_layout()
-    _savefig(fig, out / "tracking.png")
-    plt.close(fig)
-    return [*files, "tracking.png"]
-
-
-# --------------------------------------------------------------------------- renders
-
-
-def _scene_frames(run, iterations, *, capsule_radius, robot, substeps, width, height):
-    """Yield (iteration, caption, rgb) for the achieved postures at the given iterations."""
-    from . import _bullet
-
-    radius = positive_scalar(capsule_radius, "capsule_radius")
-    record, robot, _ = load_run(run, robot)
-    q_cmd, _ = resolve_joints(record, robot)
-    n = len(q_cmd)
-    its = [int(i) for i in np.atleast_1d(np.asarray(iterations))]
-    bad = [i for i in its if not 0 <= i < n]
-    if bad:
-        raise InputError(f"iterations: expected indices in [0, {n - 1}], got {bad}")
-    if not its:
-        return
-    last = max(its) + 1
-    rep = replay(q_cmd[:last], record.dt, robot, capsule_radius=radius, substeps=substeps)
-    obstacles = np.asarray(record.obstacles, dtype=float)
-    names = _obstacle_names(record, obstacles.shape[1] if obstacles.ndim == 4 else 0)
-    if obstacles.ndim == 4:
-        obstacles, _ = _present(obstacles)
-    with _bullet.Scene(radius, visual=True) as scene:
-        scene.add_floor()
-        for i in its:
-            scene.reset(rep.q[i])
-            caption = f"iteration {i}, t = {record.t[i]:.2f} s"
-            if obstacles.ndim == 4 and obstacles.shape[1]:
-                scene.set_obstacles(obstacles[i])
-                dist, on_a, on_b = scene.distances()
-                li, ki = np.unravel_index(int(np.argmin(dist)), dist.shape)
-                scene.mark(on_a[li, ki], on_b[li, ki])
-                caption += (
-                    f"   nearest: {_bullet.LINK_NAMES[li]} - {names[ki]},"
-                    f" {dist[li, ki] * 1e3:.0f} mm"
-                )
-            yield i, caption, scene.render(width, height)
-
-
-def _captioned(rgb: np.ndarray, caption: str) -> np.ndarray:
-    """The image with a caption strip below it (matplotlib Agg), uint8 (H', W, 3)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    h, w = rgb.shape[:2]
-    strip = 28
-    dpi = 100
-    fig = Figure(figsize=(w / dpi, (h + strip) / dpi), dpi=dpi)
-    ax = fig.add_axes((0, strip / (h + strip), 1, h / (h + strip)))
-    ax.imshow(rgb)
-    ax.set_axis_off()
-    fig.text(0.01, 0.5 * strip / (h + strip), caption, va="center", fontsize=9)
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    img = np.asarray(canvas.buffer_rgba())[..., :3]
-    return np.ascontiguousarray(img)
-
-
-def render_real(
-    run,
-    iterations,
-    out_dir,
-    *,
-    capsule_radius: float = ARM_RADIUS,
-    robot: Robot | None = None,
-    substeps: int = SUBSTEPS,
-    width: int = 800,
-    height: int = 600,
-) -> list[Path]:
-    """Scene images of the URDF robot at given iterations (PyBullet TinyRenderer, headless).
-
-    The robot's meshes at the achieved posture of the replay, the human arms as
-    capsules and the nearest pair of points (red spheres) between them.
-
-    Parameters
-    ----------
-    run : RunRecord, path or scenario name (see :func:`load_run`)
-    iterations : int or sequence of int
-        Sample indices.
-    out_dir : path
-        Writes ``real_<iteration>.png`` there.
-
-    Returns
-    -------
-    list of Path
-    """
-    import imageio.v3 as iio
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for i, caption, rgb in _scene_frames(
-        run,
-        iterations,
-        capsule_radius=capsule_radius,
-        robot=robot,
-        substeps=substeps,
-        width=width,
-        height=height,
-    ):
-        path = out / f"real_{i:04d}.png"
-        with atomic_path(path) as tmp:
-            iio.imwrite(tmp, _captioned(rgb, caption), extension=".png")
-        paths.append(path)
-    return paths
-
-
-def real_animation(
-    run,
-    path,
-    stride: int = 10,
-    *,
-    capsule_radius: float = ARM_RADIUS,
-    robot: Robot | None = None,
-    substeps: int = SUBSTEPS,
-    width: int = 480,
-    height: int = 360,
-    fps: float = 10.0,
-) -> Path:
-    """An animation (GIF, or MP4 with imageio-ffmpeg) of every ``stride``-th sample.
-
-    Same scene as :func:`render_real`. The format follows ``path``'s suffix.
-    """
-    import imageio.v2 as imageio
-
-    if not isinstance(stride, int | np.integer) or stride < 1:
-        raise InputError(f"stride: expected an integer >= 1, got {stride!r}")
-    path = Path(path)
-    if path.suffix.lower() not in (".gif", ".mp4"):
-        raise InputError(f"path: expected a .gif or .mp4 file name, got {str(path)!r}")
-    record, robot, _ = load_run(run, robot)
-    frames = [
-        _captioned(rgb, caption)
-        for _, caption, rgb in _scene_frames(
-            record,
-            range(0, record.n_steps, int(stride)),
-            capsule_radius=capsule_radius,
-            robot=robot,
-            substeps=substeps,
-            width=width,
-            height=height,
-        )
-    ]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        if path.suffix.lower() == ".gif":
-            imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
-        else:
-            imageio.mimsave(tmp, frames, fps=fps)
-    return path
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def register(subparsers) -> None:
-    """Add the ``validate`` command to an argparse subparsers object."""
-    p = subparsers.add_parser(
-        "validate",
-        help="replay a run on the real iiwa URDF in PyBullet: tracking, limits, mesh clearance",
-        description=(
-            "Replay RUN (a run.npz, a directory holding one, or a scenario name such as"
-            " 'paper' or 'paper:<method>') on pybullet_data's kuka_iiwa URDF (LBR iiwa 14"
-            " R820 geometry) and write validation.json, a per-link table, plots and renders."
-        ),
-    )
-    p.add_argument("run", metavar="RUN")
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output directory (default: RUN's directory/validation, or"
-        " validation-<name> for a scenario)",
-    )
-    p.add_argument(
-        "--radius",
-        type=float,
-        default=ARM_RADIUS,
-        help=f"human arm capsule radius, m (default {ARM_RADIUS})",
-    )
-    p.add_argument(
-        "--threshold",
-        type=float,
-        default=THRESHOLD,
-        help=f"'close' mesh distance, m (default {THRESHOLD})",
-    )
-    p.add_argument(
-        "--stride",
-        type=int,
-        default=10,
-        help="animation stride in samples; 0: no animation (default 10)",
-    )
-    p.add_argument(
-        "--iterations",
-        default=None,
-        help="comma-separated iterations to render (default: the closest"
-        " approach, and the paper's 76,179,390,407 when in range)",
-    )
-    p.add_argument(
-        "--dynamic",
-        action="store_true",
-        help="instead: dynamic replay at 1 kHz (motors, torque limits, mass) with and"
-        " without the hardware stage; writes dynamic.json",
-    )
-    p.add_argument(
-        "--samples",
-        type=int,
-        default=None,
-        help="with --dynamic: replay only the first SAMPLES commands",
-    )
-    p.set_defaults(func=_handler)
-
-
-def _default_out(run: str) -> Path:
-    path = Path(run)
-    if path.is_dir():
-        return path / "validation"
-    if path.is_file():
-        return path.parent / "validation"
-    return Path(f"validation-{run.replace(':', '-')}")
-
-
-def _handler(args) -> int:
-    import sys
-
-    try:
-        _require_pybullet()
-        if args.stride < 0:
-            raise InputError(f"--stride: expected an integer >= 0, got {args.stride}")
-        out = Path(args.out) if args.out else _default_out(args.run)
-        record, robot, _ = load_run(args.run)
-        if args.dynamic:
-            from . import dynamic
-
-            result = dynamic.dynamic_validation(record, robot=robot, samples=args.samples)
-            path = dynamic.write_json(result, out / "dynamic.json")
-            print(dynamic._format(result))
-            print(f"wrote {path}")
-            return 0
-        result = validate_run(
-            record, out, capsule_radius=args.radius, threshold=args.threshold, robot=robot
-        )
-        if args.iterations:
-            try:
-                its = [int(s) for s in args.iterations.split(",") if s.strip()]
-            except ValueError:
-                raise InputError(
-                    f"--iterations: expected comma-separated integers, got {args.iterations!r}"
-                ) from None
-        else:
-            its = [i for i in PAPER_ITERATIONS if i < record.n_steps]
-            if result["mesh"] is not None:
-                its = sorted({*its, int(result["mesh"]["sample"])})
-        render_real(record, its, out, capsule_radius=args.radius, robot=robot)
-        if args.stride:
-            real_animation(
-                record, out / "real.gif", args.stride, capsule_radius=args.radius, robot=robot
-            )
-    except (InputError, OSError) as exc:
-        message = " ".join(str(exc).split())  # one line, as the other subcommands
-        print(f"elbowroom validate: error: {message}", file=sys.stderr)
-        return 2
-    tr, mesh = result["tracking"], result["mesh"]
-    print(f"{result['robot']} ({result['urdf']})")
-    print(
-        f"tracking: max {tr['max_position_m'] * 1e3:.3g} mm, "
-        f"{math.degrees(tr['max_rotation_rad']):.3g} deg"
-    )
-    jl = result["joint_limits"]
-    print(
-        f"joint limits: commanded outside {jl['commanded_share_outside']:.1%} of samples,"
-        f" achieved {jl['achieved_share_outside']:.1%}"
-    )
-    sl = result["speed_limits"]
-    print(
-        f"speed limits: commanded above {sl['commanded_share_above']:.1%} of samples,"
-        f" achieved {sl['achieved_share_above']:.1%}"
-    )
-    if mesh is not None:
-        print(
-            f"mesh: min {mesh['min_distance_m'] * 1e3:.1f} mm ({mesh['closest_link']},"
-            f" {mesh['closest_obstacle']}, t = {mesh['t_s']:.2f} s); below 0:"
-            f" {mesh['share_below_0']:.1%}"
-        )
-    print(f"wrote {out}")
-    return 0
