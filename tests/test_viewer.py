@@ -183,6 +183,15 @@ def test_cli_view_npz_default_out(record, tmp_path, capsys):
     out = tmp_path / "run.html"
     assert capsys.readouterr().out.strip() == str(out)
     assert "<title>T</title>" in out.read_text("utf-8")
+    # A page that exists is replaced only with --overwrite.
+    out.write_text("my page", "utf-8")
+    again = _parser().parse_args(["view", str(npz), "--stride", "5"])
+    assert again.func(again) == 2
+    assert "exists; pass --overwrite to replace it" in capsys.readouterr().err
+    assert out.read_text("utf-8") == "my page"
+    forced = _parser().parse_args(["view", str(npz), "--stride", "5", "--overwrite"])
+    assert forced.func(forced) == 0
+    assert out.read_text("utf-8").startswith("<!DOCTYPE html>")
 
 
 def test_cli_view_paper(tmp_path, capsys):

@@ -271,10 +271,14 @@ def _cmd_view(args) -> int:
     import sys
 
     try:
+        target = Path(args.out or _default_out(args.run))
+        if target.exists() and not getattr(args, "overwrite", False):
+            raise InputError(
+                f"--out: {str(target)!r} exists; pass --overwrite to replace it, or choose"
+                " another file"
+            )
         record = _load_run(args.run)
-        out = write_html(
-            record, args.out or _default_out(args.run), stride=args.stride, title=args.title
-        )
+        out = write_html(record, target, stride=args.stride, title=args.title)
     except (ElbowroomError, OSError, KeyError, ValueError) as exc:
         print(f"elbowroom view: error: {exc}", file=sys.stderr)
         return 2
@@ -285,7 +289,8 @@ def _cmd_view(args) -> int:
 def register(subparsers) -> None:
     """Add the ``view`` command to an ``argparse`` subparsers object.
 
-    ``elbowroom view RUN [--out FILE.html] [--stride K] [--title TEXT]``: RUN is a
+    ``elbowroom view RUN [--out FILE.html] [--stride K] [--title TEXT] [--overwrite]``
+    (an existing page is replaced only with ``--overwrite``): RUN is a
     run.npz written by :meth:`~elbowroom.experiments.simulation.RunRecord.save_npz` or ``paper``
     (runs :func:`~elbowroom.experiments.simulation.run_batch` on
     :func:`~elbowroom.experiments.scenarios.paper_experiment`). The handler returns 0, or 2 with
@@ -311,4 +316,7 @@ def register(subparsers) -> None:
         "--stride", type=int, default=1, metavar="K", help="show every K-th sample (default 1)"
     )
     p.add_argument("--title", default=None, help="page title")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the output page if it exists"
+    )
     p.set_defaults(func=_cmd_view)
