@@ -316,7 +316,5 @@ def register(subparsers) -> None:
         "--stride", type=int, default=1, metavar="K", help="show every K-th sample (default 1)"
     )
     p.add_argument("--title", default=None, help="page title")
-    p.add_argument(
-        "--overwrite", action="store_true", help="replace the output page if it exists"
-    )
+    p.add_argument("--overwrite", action="store_true", help="replace the output page if it exists")
     p.set_defaults(func=_cmd_view)
