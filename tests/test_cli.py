@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from elbowroom import cli
+from elbowroom.experiments import report
 from elbowroom.experiments.simulation import RunRecord
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper.toml"
@@ -212,7 +213,7 @@ def test_plain_table_without_rich(reproduced, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "rich", None)
     monkeypatch.setitem(sys.modules, "rich.console", None)
     monkeypatch.setitem(sys.modules, "rich.table", None)
-    cli._print_tables(summary, summary["checks"], study)
+    report.print_tables(summary, summary["checks"], study)
     text = capsys.readouterr().out
     assert "minimum clearance (links)" in text and "pole (1/s)" in text
     assert "┃" not in text  # plain text, not a rich table
