@@ -471,3 +471,81 @@ def test_union_kernel_degenerate_inputs():
     far[:3, 3] = [5.0, 0.0, 0.3]
     args = (ROBOT.geometry, far, *_kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), segs)[2:])
     assert FA.union_clearance(*args)[0] == K.IKStatus.UNREACHABLE
+
+
+#: Random cases of the exact step's fused call (fastarcs.exact_sets).
+N_STEP_CASES = 300
+
+
+def _same_set(a: ArcSet, b: ArcSet, what: str) -> None:
+    np.testing.assert_array_equal(a.intervals, b.intervals, err_msg=what)
+
+
+@needs_numba
+def test_exact_sets_are_the_separate_calls():
+    # The exact step's one call (safety.feasible.exact_sets -> fastarcs.exact_sets) is,
+    # bit for bit, feasible_set's arcs, clearance_within_joint_limits' cut (only where
+    # the step takes it) and alpha_rate_bound's bounds (own speeds and scaled
+    # accelerations), on the random kinds of _random_case with capsule radii and
+    # predicted positions; the lazy diagnostics are feasible_set's.
+    rng = np.random.default_rng(20261218)
+    accel = Robot(ROBOT.name, ROBOT.d_bs, ROBOT.d_se, ROBOT.d_ew, ROBOT.d_wf, ROBOT.lower,
+                  ROBOT.upper, np.minimum(ROBOT.max_acceleration / 10.0, 10.0))  # fmt: skip
+    speeds = np.ascontiguousarray([ROBOT.max_speed, accel.max_speed], dtype=np.float64)
+    F.feasible_set(ROBOT, ROBOT.fk(np.full(7, 0.3)), np.zeros((1, 2, 3)), SAFETY)  # (warm)
+    seen = {"cut": 0, "empty": 0, "pairs": 0}
+    for case in range(N_STEP_CASES):
+        pose, obst, config, tol, required, margin = _random_case(rng)
+        segs = np.ascontiguousarray(F._fast_obstacles(FA, obst))
+        k = len(segs)
+        radius = rng.uniform(0.0, 0.05, k) if case % 3 == 1 else None
+        predicted = None
+        if case % 2 and k:
+            predicted = segs + rng.normal(size=(k, 1, 3)) * 0.1
+            seen["pairs"] += 1
+        alpha = float(rng.uniform(-math.pi, math.pi))
+        flange = np.ascontiguousarray(ROBOT._flange(pose))
+        got = F.exact_sets(ROBOT, flange, config, SAFETY, segs, margin, required, tol, radius,
+                           predicted, alpha, speeds)  # fmt: skip
+        ref = F.feasible_set(ROBOT, pose, segs, SAFETY, config, margin, required, tol,
+                             radius=radius, predicted=predicted, backend="numba")  # fmt: skip
+        assert got is not None, case
+        _same_set(got.arcs, ref.arcs, f"arcs {case}")
+        _same_set(got.clearance, ref.clearance, f"clearance {case}")
+        _same_set(got.joint_limits, ref.joint_limits, f"joint limits {case}")
+        takes_cut = ref.arcs.is_empty and ref.joint_limits.is_empty and not ref.clearance.is_empty
+        assert (got.cut is not None) == takes_cut, case
+        if takes_cut:
+            seen["cut"] += 1
+            cut = F.clearance_within_joint_limits(ROBOT, pose, config, margin, ref.clearance)
+            _same_set(got.cut, cut, f"cut {case}")
+        assert got.bounds == [
+            F.alpha_rate_bound(ROBOT, pose, alpha, config),
+            F.alpha_rate_bound(accel, pose, alpha, config),
+        ], case
+        if ref.arcs.is_empty:
+            seen["empty"] += 1
+            assert got.offending == ref.offending, case
+            assert got.result.reason == ref.reason, case
+    assert seen["cut"] > 5 and seen["empty"] > 20 and seen["pairs"] > 100
+
+
+@needs_numba
+def test_exact_sets_hand_back_what_they_cannot_compute():
+    # None (the caller runs feasible_set, which raises or computes its way): an
+    # unreachable pose, a non-finite prediction, a resolution finer than the compiled
+    # one; no speeds: no bounds.
+    pose = ROBOT.fk(np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]))
+    segs = np.full((1, 2, 3), 0.5)
+    F.feasible_set(ROBOT, pose, segs, SAFETY)  # (warm)
+    args = (ROBOT, np.ascontiguousarray(pose), 2, SAFETY, segs, 0.0, 0.0, 1e-4)
+    assert F.exact_sets(*args).bounds == []
+    bad = segs.copy()
+    bad[0, 0, 0] = math.nan
+    assert F.exact_sets(*args, None, bad) is None
+    with pytest.raises(InputError, match="predicted: expected finite"):
+        F.feasible_set(ROBOT, pose, segs, SAFETY, predicted=bad)
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0.0, 0.3]
+    assert F.exact_sets(ROBOT, far, 2, SAFETY, segs, 0.0, 0.0, 1e-4) is None
+    assert F.exact_sets(ROBOT, args[1], 2, SAFETY, segs, 0.0, 0.0, 1e-30) is None

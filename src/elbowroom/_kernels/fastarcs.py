@@ -397,6 +397,13 @@ def joint_arcs(geom, f, config, lo, hi, per_joint, counts, out):
     status, q4 = sinusoids(geom, f, config, sh, wr)
     if status == UNREACHABLE:
         return status, 0
+    return status, _limit_arcs(sh, wr, q4, config, lo, hi, per_joint, counts, out)
+
+
+@_jit
+def _limit_arcs(sh, wr, q4, config, lo, hi, per_joint, counts, out):
+    """:func:`joint_arcs` from the sinusoids ``sh``, ``wr`` and ``q4`` of
+    :func:`sinusoids` (a reachable pose); returns the intersection's count."""
     g2 = -1.0 if config & 1 else 1.0
     g6 = -1.0 if config & 4 else 1.0
     s1 = np.empty((JCAP, 2))
@@ -432,7 +439,7 @@ def joint_arcs(geom, f, config, lo, hi, per_joint, counts, out):
     for j in range(7):
         s1, m = intersect(out, n, per_joint[j], counts[j], s1)
         n = _copy(s1, m, out)
-    return status, n
+    return n
 
 
 @_jit
@@ -497,10 +504,17 @@ def joint_cut(geom, f, config, lo, hi, arcs, n):
     counts = np.zeros(7, dtype=np.int64)
     joints = np.empty((JCAP, 2))
     status, _ = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
+    if status == UNREACHABLE:
+        return status, np.empty((max(n, 1) + 2, 2)), 0
+    cur, m = _cut(per_joint, counts, arcs, n)
+    return status, cur, m
+
+
+@_jit
+def _cut(per_joint, counts, arcs, n):
+    """:func:`joint_cut` from the per-joint arcs of :func:`joint_arcs`: ``(out, m)``."""
     cur = np.empty((max(n, 1) + 2, 2))
     m = _copy(arcs, n, cur)
-    if status == UNREACHABLE:
-        return status, cur, 0
     tmp = np.empty((m + 2, 2))
     for j in range(7):
         if counts[j] == 0:
@@ -509,7 +523,7 @@ def joint_cut(geom, f, config, lo, hi, arcs, n):
         if k > 0:
             cur = _grow(cur, k)
             m = _copy(tmp, k, cur)
-    return status, cur, m
+    return cur, m
 
 
 @_jit
@@ -1191,6 +1205,50 @@ def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, part
 
 
 @_jit
+def _preamble(geom, f, config, lo, hi, segs, partner):
+    """The start shared by :func:`feasible`, :func:`feasible_union` and
+    :func:`exact_sets`: the obstacles' finite check, then the joint-limit arcs.
+
+    Returns ``(status, sh, wr, per_joint, jc, joints, nj)``: ``status``
+    ``BAD_OBSTACLE`` (a coordinate of ``segs`` or ``partner`` is NaN or Inf) or
+    ``UNREACHABLE`` (nothing else meaningful), else the IK status at alpha = 0;
+    the sinusoids of :func:`sinusoids`, the per-joint arcs and counts and their
+    intersection ``joints[:nj]`` (:func:`joint_arcs`).
+    """
+    sh = np.empty((3, 3, 3))
+    wr = np.empty((3, 3, 3))
+    per_joint = np.empty((7, JCAP, 2))
+    jc = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, sh, wr, per_joint, jc, joints, 0
+    status, q4 = sinusoids(geom, f, config, sh, wr)
+    if status == UNREACHABLE:
+        return status, sh, wr, per_joint, jc, joints, 0
+    nj = _limit_arcs(sh, wr, q4, config, lo, hi, per_joint, jc, joints)
+    return status, sh, wr, per_joint, jc, joints, nj
+
+
+@_jit
+def _union_sets(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, joints, nj):
+    """The clearance set (:func:`union_clearance`) and its intersection with
+    ``joints[:nj]``: ``(status, iv, nc, na)``, ``iv`` (nj + nc + na, 2) the joint-limit
+    set, the clearance set and the intersection one after the other; status 0,
+    ``UNREACHABLE`` or ``BAD_OBSTACLE``."""
+    cst, clear, nc = union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
+                                     partner)  # fmt: skip
+    if cst != 0:
+        return cst, np.empty((0, 2)), 0, 0
+    arcs = np.empty((max(nc, nj) + 2, 2))
+    arcs, na = intersect(clear, nc, joints, nj, arcs)
+    iv = np.empty((nj + nc + na, 2))
+    iv[:nj] = joints[:nj]
+    iv[nj : nj + nc] = clear
+    iv[nj + nc : nj + nc + na] = arcs[:na]
+    return 0, iv, nc, na
+
+
+@_jit
 def feasible_union(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels,
                    partner):  # fmt: skip
     """The arcs of :func:`feasible` without the element sets (:func:`union_clearance`).
@@ -1199,26 +1257,73 @@ def feasible_union(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_ph
     their intersection one after the other, ``counts`` (3,) int64 their counts.
     """
     counts = np.zeros(3, dtype=np.int64)
-    if not finite(segs) or not finite(partner):
-        return BAD_OBSTACLE, np.empty((0, 2)), counts
-    per_joint = np.empty((7, JCAP, 2))
-    jc = np.zeros(7, dtype=np.int64)
-    joints = np.empty((JCAP, 2))
-    status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, jc, joints)
-    if status == UNREACHABLE:
+    status, _, _, _, _, joints, nj = _preamble(geom, f, config, lo, hi, segs, partner)
+    if status == BAD_OBSTACLE or status == UNREACHABLE:
         return status, np.empty((0, 2)), counts
-    cst, clear, nc = union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
-                                     partner)  # fmt: skip
+    cst, iv, nc, na = _union_sets(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
+                                  partner, joints, nj)  # fmt: skip
     if cst != 0:
-        return cst, np.empty((0, 2)), counts
-    arcs = np.empty((max(nc, nj) + 2, 2))
-    arcs, na = intersect(clear, nc, joints, nj, arcs)
-    iv = np.empty((nj + nc + na, 2))
-    iv[:nj] = joints[:nj]
-    iv[nj : nj + nc] = clear
-    iv[nj + nc :] = arcs[:na]
+        return cst, iv, counts
     counts[0], counts[1], counts[2] = nj, nc, na
     return status, iv, counts
+
+
+@_jit
+def exact_sets(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels,
+               partner, alpha, speeds):  # fmt: skip
+    """One call for the sets and bounds of one exact-method step (``ExactMethod.step``):
+    :func:`feasible_union`, the cut of its clearance set by the joints' limit arcs
+    (:func:`joint_cut`) where the step takes it, and :func:`rate_bound1` at ``alpha``
+    for every row of ``speeds``, from one IK and one set of sinusoids (the same
+    functions, so the same bits as the separate calls).
+
+    The cut is computed only where the step uses it
+    (``clearance_within_joint_limits``, ``"joint_limits_ignored"``): no arm angle
+    within the joint limits (``nj == 0``) and some clearance arc (``nc > 0``).
+
+    Parameters
+    ----------
+    geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels, partner
+        As :func:`feasible_union`.
+    alpha : float
+        Arm angle of the rate bounds, rad.
+    speeds : (S, 7) float64
+        Per row, the joint limits the rate bound divides (speeds, or scaled
+        accelerations), rad/s.
+
+    Returns
+    -------
+    status : the IK status at alpha = 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``
+    iv : (nj + nc + na + ncut, 2) the joint-limit set, the clearance set, their
+        intersection and the cut, one after the other
+    counts : (4,) int64 ``[nj, nc, na, ncut]``
+    bounds : (S,) the rate bounds (NaN where the status is not a reachable one)
+    """
+    counts = np.zeros(4, dtype=np.int64)
+    n_s = speeds.shape[0]
+    bounds = np.full(n_s, math.nan)
+    status, sh, wr, per_joint, jc, joints, nj = _preamble(geom, f, config, lo, hi, segs,
+                                                          partner)  # fmt: skip
+    if status == BAD_OBSTACLE or status == UNREACHABLE:
+        return status, np.empty((0, 2)), counts, bounds
+    cst, iv, nc, na = _union_sets(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels,
+                                  partner, joints, nj)  # fmt: skip
+    if cst != 0:
+        return cst, iv, counts, bounds
+    ncut = 0
+    if na == 0 and nj == 0 and nc > 0:
+        cut, ncut = _cut(per_joint, jc, iv[nj : nj + nc].copy(), nc)
+        full = np.empty((nj + nc + na + ncut, 2))
+        full[: nj + nc + na] = iv
+        full[nj + nc + na :] = cut[:ncut]
+        iv = full
+    g2 = -1.0 if config & 1 else 1.0
+    g6 = -1.0 if config & 4 else 1.0
+    constant = _constant(sh, wr)
+    for i in range(n_s):
+        bounds[i] = _rate_bound_at(sh, wr, g2, g6, alpha, speeds[i], constant)
+    counts[0], counts[1], counts[2], counts[3] = nj, nc, na, ncut
+    return status, iv, counts, bounds
 
 
 @_jit
@@ -1236,13 +1341,8 @@ def feasible(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, lev
     """
     n_elem = segs.shape[0]
     info = np.zeros(3 + 2 * n_elem + 1, dtype=np.int64)
-    if not finite(segs) or not finite(partner):
-        return BAD_OBSTACLE, np.empty((0, 2)), info
-    per_joint = np.empty((7, JCAP, 2))
-    counts = np.zeros(7, dtype=np.int64)
-    joints = np.empty((JCAP, 2))
-    status, nj = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
-    if status == UNREACHABLE:
+    status, _, _, _, _, joints, nj = _preamble(geom, f, config, lo, hi, segs, partner)
+    if status == BAD_OBSTACLE or status == UNREACHABLE:
         return status, np.empty((0, 2)), info
     cst, elem, off, clear, nc = clearance(
         geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner

@@ -45,10 +45,12 @@ from ..kinematics import closed_form as _k
 from ..kinematics.robot import MAX_JOINT_SPEED, MIN_JOINT_SPEED, Robot
 from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
+    _NO_SPEEDS,
+    _exact_target,
     alpha_rate_bound,
     best_margin_angle,
     clearance_within_joint_limits,
-    exact_target,
+    exact_sets,
     feasible_set,
     joint_limit_arcs_by_joint,
 )
@@ -173,6 +175,12 @@ class ExactMethod(ArmAngleMethod):
         self.report_configs, self.target_inset = report_configs, target_inset
         self.lookahead, self.return_pole = lookahead, return_pole
         self._guarded = _singularity_guarded(robot, config, singularity_margin)
+        # The limits whose arm-angle rate bounds the step takes at alpha_prev (the speeds;
+        # with the plan, the scaled accelerations), computed with its sets (_sets).
+        rows = [self._guarded.max_speed]
+        if self.plan_acceleration:
+            rows.append(self._accel_robot[0].max_speed)
+        self._speeds = np.ascontiguousarray(rows, dtype=np.float64)
         self._return_filter = None
         self.reset()
 
@@ -218,10 +226,12 @@ class ExactMethod(ArmAngleMethod):
                 ahead[~near] = segs[~near]
         self._prev_segs2 = prev
         self._prev_segs = segs
-        fs = feasible_set(
-            robot, pose, segs, self.safety, cfg, self.joint_margin, self.required_margin,
-            self.arc_tol, radius=radius, predicted=ahead,
-        )  # fmt: skip
+        # The sets and the rate bounds at alpha_prev in one compiled call where it applies
+        # (safety.feasible.exact_sets: the same bits as feasible_set, alpha_rate_bound and
+        # clearance_within_joint_limits, which run where it does not).
+        speeds = self._speeds if alpha_prev - alpha_prev == 0.0 else _NO_SPEEDS
+        fs = self._sets(ctx, segs, radius, ahead, self.required_margin, alpha_prev, speeds)
+        bounds = getattr(fs, "bounds", None) or None  # (an empty list: none computed)
         if (
             fs.arcs.is_empty
             and (ahead is not None or self.required_margin > 0.0)
@@ -231,10 +241,7 @@ class ExactMethod(ArmAngleMethod):
             # limits: the plain safety volume at the current positions may. (Not when
             # the joint limits alone leave nothing and the buffered clearance is not
             # empty: the plain set is then empty too and would not be taken.)
-            plain = feasible_set(
-                robot, pose, segs, self.safety, cfg, self.joint_margin, 0.0, self.arc_tol,
-                radius=radius,
-            )  # fmt: skip
+            plain = self._sets(ctx, segs, radius, None, 0.0, alpha_prev, _NO_SPEEDS)
             if not plain.arcs.is_empty or fs.clearance.is_empty:
                 fs = plain
         arcs = fs.arcs
@@ -250,7 +257,10 @@ class ExactMethod(ArmAngleMethod):
             # The task leaves the joint limits: keep clear of people first. Joints that
             # are out of limits at every arm angle (e.g. A4, which alpha does not move)
             # are dropped; the others still bound the arm angle where they can.
-            arcs = clearance_within_joint_limits(robot, pose, cfg, self.joint_margin, fs.clearance)
+            cut = getattr(fs, "cut", None)
+            arcs = cut if cut is not None else clearance_within_joint_limits(
+                robot, pose, cfg, self.joint_margin, fs.clearance
+            )  # fmt: skip
             flags.append("joint_limits_ignored")
         usable = not arcs.is_empty  # something to steer to (collision-free)
         feasible = not fs.arcs.is_empty  # collision-free and within every joint limit
@@ -272,7 +282,9 @@ class ExactMethod(ArmAngleMethod):
         elif best is not None:
             target = best
         else:
-            target, _ = exact_target(arcs, alpha_prev, self.preferred)
+            target = float(alpha_prev)  # (exact_target's, unchecked: the step's own floats)
+            if not arcs.is_empty:
+                target = _exact_target(arcs, target, self.preferred)
         lower, upper = -math.inf, math.inf
         start, offset = alpha_prev, 0.0  # where the elbow enters its arc, how far away
         band_lo, band_hi = -math.inf, math.inf
@@ -310,13 +322,13 @@ class ExactMethod(ArmAngleMethod):
             y_c = min(max(y, lower), upper)
             if y_c != y:
                 flags.append("clamped")
-        rate = min(
-            self.max_alpha_rate, RATE_FRACTION * alpha_rate_bound(robot, pose, alpha_prev, cfg)
-        )
+        bound = alpha_rate_bound(robot, pose, alpha_prev, cfg) if bounds is None else bounds[0]
+        rate = min(self.max_alpha_rate, RATE_FRACTION * bound)
         lim = rate * self.dt
         step = min(max(y_c - alpha_prev, -lim), lim)
         if self.plan_acceleration:
-            step = self._plan_step(pose, alpha_prev, alpha_prev2, step, lower, upper, lim)
+            acc = None if bounds is None else self._accel_robot[1] * bounds[1]
+            step = self._plan_step(pose, alpha_prev, alpha_prev2, step, lower, upper, lim, acc)
             within = _component_bounds(fs.joint_limits, alpha_prev)
             foreseen = self._foresee(ctx, alpha_prev, alpha_prev2, step, lim, within)
             if foreseen != step:
@@ -352,7 +364,27 @@ class ExactMethod(ArmAngleMethod):
             goal, alpha_f, feasible, avoiding, 0.0, SOLID_NONE, pe, offending, alternatives
         )
 
-    def _plan_step(self, pose, alpha_prev, alpha_prev2, step, lower, upper, lim):
+    def _sets(self, ctx, segs, radius, ahead, required, alpha, speeds):
+        """The feasible set of this step (``required`` m beyond the volume, ``ahead`` the
+        predicted positions or None): :func:`~elbowroom.safety.feasible.exact_sets` (with
+        the rate bounds of ``speeds`` at ``alpha``) where it applies, else
+        :func:`~elbowroom.safety.feasible.feasible_set` (same arcs)."""
+        if type(segs) is np.ndarray and segs.dtype == np.float64 and segs.flags.c_contiguous:
+            flange = ctx.flange
+            if not (flange.flags.c_contiguous and flange.dtype == np.float64):
+                flange = np.ascontiguousarray(flange, dtype=np.float64)
+            sets = exact_sets(
+                self._guarded, flange, self.config, self.safety, segs, self.joint_margin,
+                required, self.arc_tol, radius, ahead, alpha, speeds,
+            )  # fmt: skip
+            if sets is not None:
+                return sets
+        return feasible_set(
+            self._guarded, ctx.pose, segs, self.safety, self.config, self.joint_margin,
+            required, self.arc_tol, radius=radius, predicted=ahead,
+        )  # fmt: skip
+
+    def _plan_step(self, pose, alpha_prev, alpha_prev2, step, lower, upper, lim, acc=None):
         r"""The arm-angle step within the acceleration the joints allow (``plan_acceleration``).
 
         With :math:`a` = ACCEL_PLAN_FRACTION times the arm-angle acceleration the joint
@@ -376,7 +408,8 @@ class ExactMethod(ArmAngleMethod):
         """
         prev_step = alpha_prev - alpha_prev2
         bounds, self._prev_bounds = self._prev_bounds, (lower, upper)
-        acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
+        if acc is None:  # (else computed with the step's sets: ExactMethod._sets)
+            acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
         if not math.isfinite(acc) or acc <= 0.0:
             return step  # alpha moves no joint (or a singularity): nothing to plan with
         dv = ACCEL_PLAN_FRACTION * acc * self.dt * self.dt

@@ -376,20 +376,33 @@ def _fast_feasible(
     ``fastarcs.clearance`` only when read (also through ``reason`` or ``offending`` of
     an infeasible result)."""
     lo, hi = _limits(robot, margin)
-    # Copies (the caller may reuse its arrays), shared by the lazy diagnostics.
-    flange, segs = flange.copy(), segs.copy()
-    rad = np.zeros(segs.shape[0]) if radius is None else np.array(radius, dtype=np.float64)
-    ahead = segs if predicted is None else predicted.copy()
-    args = (
-        robot.geometry, flange, segs, rad, safety.r_min + required, safety.r_max + required,
-        _l_phi(robot, safety), _levels(tol), ahead,
-    )  # fmt: skip
+    args = _union_args(robot, flange, safety, segs, required, tol, radius, predicted)
     status, iv, counts = fa.feasible_union(*args[:2], config, lo, hi, *args[2:])
     if status == _k.IKStatus.UNREACHABLE:
-        raise _unreachable(flange)
+        raise _unreachable(args[1])
     if status == fa.BAD_OBSTACLE:  # the obstacles were checked: the prediction is not finite
         raise InputError("predicted: expected finite coordinates, got NaN or Inf")
     nj, nc, _ = counts.tolist()
+    return _union_result(fa, robot, config, safety, lo, hi, args, iv, nj, nc, radius, predicted)
+
+
+def _union_args(robot, flange, safety, segs, required, tol, radius, predicted) -> tuple:
+    """The arguments of ``fastarcs.feasible_union`` after ``(config, lo, hi)``, on copies
+    of the caller's arrays (the lazy diagnostics of the result share them)."""
+    flange, segs = flange.copy(), segs.copy()
+    rad = np.zeros(segs.shape[0]) if radius is None else np.array(radius, dtype=np.float64)
+    ahead = segs if predicted is None else predicted.copy()
+    return (
+        robot.geometry, flange, segs, rad, safety.r_min + required, safety.r_max + required,
+        _l_phi(robot, safety), _levels(tol), ahead,
+    )  # fmt: skip
+
+
+def _union_result(fa, robot, config, safety, lo, hi, args, iv, nj, nc, radius, predicted):
+    """The :class:`FeasibleResult` of ``fastarcs.feasible_union``'s intervals ``iv`` (the
+    joint-limit set ``iv[:nj]``, the clearance set, their intersection) computed with
+    ``args`` (:func:`_union_args`)."""
+    flange, segs, rad, ahead = args[1], args[2], args[3], args[8]
     arcs, joints = _arcset(iv[nj + nc :]), _arcset(iv[:nj])
     per = _PerElement(fa, args)
     if not _WARM:  # the first call of the process: compile (or load) the lazy kernels too,
@@ -407,6 +420,101 @@ def _fast_feasible(
         robot.geometry, flange, safety, segs, arcs, _arcset(iv[nj : nj + nc]), joints, elements,
         blocked, binding, None if radius is None else rad, None if predicted is None else ahead,
         fa, copied=True,
+    )  # fmt: skip
+
+
+class ExactSets:
+    """The sets and rate bounds of one exact-method step (:func:`exact_sets`).
+
+    Attributes
+    ----------
+    arcs, clearance, joint_limits : ArcSet
+        As :class:`FeasibleResult`'s.
+    cut : ArcSet or None
+        ``clearance_within_joint_limits`` of ``clearance`` (computed where the exact
+        method takes it: ``joint_limits`` and ``arcs`` empty, ``clearance`` not), else
+        None.
+    bounds : list of float
+        :func:`alpha_rate_bound` at the step's arm angle, one per row of ``speeds``.
+    """
+
+    __slots__ = ("_full", "_make", "arcs", "bounds", "clearance", "cut", "joint_limits")
+
+    def __init__(self, arcs, clearance, joint_limits, cut, bounds, make) -> None:
+        self.arcs, self.clearance, self.joint_limits = arcs, clearance, joint_limits
+        self.cut, self.bounds = cut, bounds
+        self._make, self._full = make, None
+
+    @property
+    def result(self) -> FeasibleResult:
+        """The :class:`FeasibleResult` of the same sets (its diagnostics: ``offending``,
+        ``reason``, ...), built on first read, without another branch and bound."""
+        if self._full is None:
+            self._full = self._make()
+        return self._full
+
+    @property
+    def offending(self) -> int:
+        """:attr:`FeasibleResult.offending`."""
+        return self.result.offending
+
+
+#: No rate bound asked (:func:`exact_sets`' ``speeds``).
+_NO_SPEEDS = np.empty((0, 7))
+
+
+def exact_sets(
+    robot, flange, config, safety, segs, margin, required, tol, radius=None, predicted=None,
+    alpha=0.0, speeds=_NO_SPEEDS,
+) -> ExactSets | None:  # fmt: skip
+    """:func:`feasible_set`, the cut of ``clearance_within_joint_limits`` and
+    :func:`alpha_rate_bound` of one exact-method step in one compiled call, or None.
+
+    Trusted arguments, checked by the caller once per step (the control step's input
+    contract): ``flange`` (4, 4) float64 C-contiguous, a reachable pose; ``config`` int
+    0..7; ``segs`` (K, 2, 3) float64 C-contiguous and finite; ``margin``, ``required``
+    finite floats, ``tol`` > 0; ``radius`` (K,) float64 or None; ``predicted`` segments
+    of ``segs``' shape or None; ``alpha`` a finite float, rad; ``speeds`` (S, 7) float64
+    C-contiguous, the limits whose :func:`alpha_rate_bound` at ``alpha`` is wanted (a
+    robot's ``max_speed`` for its own: the bound uses the geometry of ``robot``).
+
+    The same arcs (bit for bit) as ``feasible_set(robot, pose, segs, safety, config,
+    margin, required, tol, radius=radius, predicted=predicted)`` and the same bounds as
+    ``alpha_rate_bound`` (``fastarcs.exact_sets``: the same kernels from one IK).
+    None where the compiled path does not apply (no numba, a resolution finer than the
+    compiled one) or the kernel reports a status the caller must raise for (an
+    unreachable pose, a non-finite prediction): the caller then runs the public
+    functions, which raise or compute the same result their way.
+    """
+    fa = _kernels("auto")
+    if fa is None or not _WARM:  # (the first call: feasible_set warms the lazy kernels up)
+        return None
+    levels = _levels(tol)
+    if levels > _MAX_FAST_LEVELS:
+        return None
+    lo, hi = _limits(robot, margin)
+    rad = np.zeros(segs.shape[0]) if radius is None else np.ascontiguousarray(radius, np.float64)
+    r_lo, r_hi = safety.r_min + required, safety.r_max + required
+    l_phi = _l_phi(robot, safety)
+    ahead = segs if predicted is None else predicted
+    status, iv, counts, bounds = fa.exact_sets(
+        robot.geometry, flange, config, lo, hi, segs, rad, r_lo, r_hi, l_phi, levels, ahead,
+        alpha, speeds,
+    )  # fmt: skip
+    if status == _k.IKStatus.UNREACHABLE or status == fa.BAD_OBSTACLE:
+        return None
+    nj, nc, na, ncut = counts.tolist()
+    end = nj + nc + na
+
+    def make() -> FeasibleResult:
+        args = _union_args(robot, flange, safety, segs, required, tol, radius, predicted)
+        return _union_result(
+            fa, robot, config, safety, lo, hi, args, iv[:end], nj, nc, radius, predicted
+        )
+
+    return ExactSets(
+        _arcset(iv[nj + nc : end]), _arcset(iv[nj : nj + nc]), _arcset(iv[:nj]),
+        _arcset(iv[end:]) if ncut else None, bounds.tolist(), make,
     )  # fmt: skip
 
 
@@ -631,5 +739,11 @@ def exact_target(fset: ArcSet, alpha_f: float, preferred: float) -> tuple[float,
         raise InputError(f"fset: expected an ArcSet, got {type(fset).__name__}")
     if fset.is_empty:
         return alpha_f, False
+    return _exact_target(fset, alpha_f, preferred), True
+
+
+def _exact_target(fset: ArcSet, alpha_f: float, preferred: float) -> float:
+    """:func:`exact_target`'s target of a non-empty ``fset`` and finite floats (unchecked:
+    the exact method's step, whose arguments are its own)."""
     start = alpha_f if fset.contains(alpha_f) else fset.nearest(alpha_f)
-    return float(fset.nearest_in_component(preferred, start)), True
+    return float(fset.nearest_in_component(preferred, start))
