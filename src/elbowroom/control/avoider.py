@@ -507,11 +507,15 @@ class Avoider:
         alpha_f = self._arm.refine(ctx, self.filter, alpha_prev, out.alpha_f, preview)
         q, status = fast.ik(geom, flange, alpha_f, self.config)
         guard = self._guard
-        q = guard.continuous(q)
+        # Unwrapped, and its speed and position checks in the same pass (valid while the
+        # command is this q_checked: a guard or the stage replaces it by another array).
+        q, checks = guard.screen(q)
+        q_checked = q
         if self.speed_guard and self._last_q is not None and status != _k.IKStatus.UNREACHABLE:
             alpha_f, q, status, limited = guard.limit(
-                self.filter, rows, alpha_prev, alpha_f, q, status
-            )
+                self.filter, rows, alpha_prev, alpha_f, q, status,
+                None if checks is None else checks[0],
+            )  # fmt: skip
             if limited:
                 flags.append("speed_limited")
         accel = self._accel
@@ -540,7 +544,12 @@ class Avoider:
             if status != _k.IKStatus.OK:
                 flags.append("singular")
             qa = np.asarray(q)
-            if self.speed_guard and self._last_q is not None and not guard.within(qa):
+            mine = checks is not None and qa is q_checked
+            if (
+                self.speed_guard
+                and self._last_q is not None
+                and not (checks[1] if mine else guard.within(qa))
+            ):
                 # No arm angle reaches the pose within the speed limits this step:
                 # approach it at the limits, never jump, and say the pose is not tracked.
                 qa = guard.toward(qa)
@@ -550,14 +559,15 @@ class Avoider:
                 qa = self._execute(qa, flags)
                 self._alphas = (alpha_f, self._alphas[0])
             self._remember(qa)
-        if not guard.inside_position_limits(qa):
+        if not (checks[2] if checks is not None and qa is q_checked else
+                guard.inside_position_limits(qa)):  # fmt: skip
             flags.append("outside_joint_limits")  # never silent: the robot would stop
         inputs.done(now)
         margin, clearance = self._margins(qa, segs, obst.radius)
         feasible, offending, fixed = out.feasible, out.offending, math.inf
         if self.whole_arm and segs.shape[0]:
             feasible, offending, fixed = self._fixed_links(flange, obst, out, flags)
-        return StepResult(
+        return StepResult._trusted(
             q=qa.copy(),
             alpha_c=out.alpha_c,
             alpha_f=alpha_f,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,9 +57,9 @@ class ObstacleFrame:
     radius: object = None
 
 
-@dataclass(frozen=True)
-class Obstacles:
-    """The obstacle set a step works with.
+class Obstacles(NamedTuple):
+    """The obstacle set a step works with (a named tuple: a quarter of a frozen
+    dataclass's construction cost, once per step).
 
     ``segments`` (K, 2, 3) m; ``stale``: no fresh data for longer than the timeout;
     ``dropped``: elements discarded from this step's frame; ``radius`` (K,) m, or None
@@ -246,9 +247,10 @@ class InputReader:
             if self.strict:
                 raise
             segs, dropped, finite = _finite_elements(obstacles)
-        keep = self._in_range(segs)
+        keep, bad = self._in_range(segs)
         if segs.shape[0]:
             if confidence is not None:
+                bad = None  # (counted below)
                 try:
                     conf = np.asarray(confidence, dtype=float).reshape(-1)
                 except (TypeError, ValueError):
@@ -271,7 +273,7 @@ class InputReader:
                     raise
                 flags.append("bad_radius")
                 return None, dropped + segs.shape[0], now, None
-        dropped += int(np.count_nonzero(~keep))
+        dropped += int(np.count_nonzero(~keep)) if bad is None else bad
         if dropped:
             flags.append("obstacles_dropped")
         if not dropped:
@@ -283,18 +285,19 @@ class InputReader:
             None if radius is None else radius[keep],
         )
 
-    def _in_range(self, segs: np.ndarray) -> np.ndarray:
+    def _in_range(self, segs: np.ndarray) -> tuple[np.ndarray, int | None]:
         """Elements that are finite, within ``max_range`` and (with ``drop_origin``) have
-        no end exactly at the origin; shape (K,) bool. Plain floats for the few elements
-        of a control step, numpy for many."""
+        no end exactly at the origin, shape (K,) bool, and how many are not (None: not
+        counted). Plain floats for the few elements of a control step, numpy for many."""
         k = segs.shape[0]
         limit = self.max_range
         if k > 16:
             keep = np.all(np.abs(segs) <= limit, axis=(1, 2))  # NaN compares False
             if self.drop_origin:
                 keep &= ~np.any(np.all(segs == 0.0, axis=2), axis=1)
-            return keep
+            return keep, None
         out = np.ones(k, dtype=bool)
+        bad = 0
         for i, (a, b, c, d, e, f) in enumerate(segs.reshape(k, 6).tolist()):
             if not (
                 -limit <= a <= limit
@@ -305,7 +308,8 @@ class InputReader:
                 and -limit <= f <= limit
             ) or (self.drop_origin and ((a == b == c == 0.0) or (d == e == f == 0.0))):
                 out[i] = False
-        return out
+                bad += 1
+        return out, bad
 
 
 def _finite_elements(obstacles) -> tuple[np.ndarray, int, np.ndarray]:

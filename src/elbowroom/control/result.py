@@ -106,3 +106,16 @@ class StepResult:
     fixed_margin: float = math.inf
     latency: float = 0.0
     compute_time: float = field(default=0.0, compare=False)
+
+    @classmethod
+    def _trusted(cls, **fields) -> StepResult:
+        """The result with ``fields`` (every field, the step's own values): what the
+        constructor builds, without its one ``object.__setattr__`` per field of a frozen
+        dataclass (4 us of a control step; here 0.6 us). Tested equal to the
+        constructor's (``tests/test_avoider_inputs.py``)."""
+        out = _NEW(cls)
+        out.__dict__.update(fields)
+        return out
+
+
+_NEW = object.__new__

@@ -102,6 +102,33 @@ class SpeedGuard:
         turns = np.round(jump / (2.0 * np.pi))
         return np.where(np.abs(jump) > np.pi, q - 2.0 * np.pi * turns, q)
 
+    def screen(self, q):
+        """:meth:`continuous` of ``q`` (7,), and in the same pass over its joints what the
+        step asks of it next: ``(q, checks)``, ``checks`` = ``(excess, within, inside)``:
+        :meth:`limit`'s excess (the largest joint step as a share of its limit),
+        :meth:`within` and :meth:`inside_position_limits` of this ``q``, the same
+        values. ``checks`` is None before the first command and where ``q`` is not plain
+        (a joint more than pi from the last command, or not finite: the separate
+        methods decide)."""
+        q = np.asarray(q, dtype=float)
+        last = self._last_list
+        if last is None:
+            return q, None
+        pi = math.pi
+        worst, within, inside = 0.0, True, True
+        for a, b, v, (lo, hi) in zip(q.tolist(), last, self._step_limit, self._bounds,
+                                     strict=True):  # fmt: skip
+            d = abs(a - b)
+            if not d <= pi:  # continuous's test (-pi <= a - b <= pi), also a NaN
+                return self.continuous(q), None
+            e = d / v
+            worst = e if e > worst else worst
+            if not d <= v:
+                within = False
+            if not lo <= a <= hi:
+                inside = False
+        return q, (worst, within, inside)
+
     def within(self, q) -> bool:
         """True when ``q`` (7,) is reachable from the last command within the speed limits."""
         qc = self.continuous(q).tolist()
@@ -121,10 +148,11 @@ class SpeedGuard:
         last = self.last_q
         return last + np.clip(self.continuous(q) - last, -lim, lim)
 
-    def limit(self, filt, rows, alpha_prev, alpha_f, q, status):
+    def limit(self, filt, rows, alpha_prev, alpha_f, q, status, first=None):
         """Shorten the arm-angle step until every joint is within its speed limit.
 
-        ``rows`` is the flange pose as nested lists.
+        ``rows`` is the flange pose as nested lists; ``first`` the excess of ``q`` if
+        known (:meth:`screen`).
         Returns (alpha, q, status, limited); ``filt``'s last output is set to the
         commanded arm angle when it changed.
         """
@@ -142,7 +170,7 @@ class SpeedGuard:
                 worst = e if e > worst else worst
             return worst
 
-        if excess(q) <= 1.0:
+        if (excess(q) if first is None else first) <= 1.0:
             return alpha_f, q, status, False
         ik = self._ik_function(rows)
         anchor = alpha_prev

@@ -1,0 +1,104 @@
+"""The control step's cheap paths equal the general ones they stand for (seeded)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from elbowroom import Robot, SafetyVolume
+from elbowroom.control.avoider import Avoider
+from elbowroom.control.inputs import InputReader
+from elbowroom.control.result import StepResult
+from elbowroom.control.speed_guard import SpeedGuard
+from elbowroom.experiments.scenarios import paper_experiment
+
+ROBOT = Robot.iiwa7()
+#: Random joint vectors per check.
+N_RANDOM = 400
+
+
+def _fields(res) -> dict:
+    return {f.name: getattr(res, f.name) for f in dataclasses.fields(StepResult)}
+
+
+def test_trusted_result_is_the_constructors():
+    sc = paper_experiment(n_samples=40)
+    av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, "exact", preferred=sc.preferred,
+                 config=sc.config)  # fmt: skip
+    for i in range(sc.n_steps):
+        res = av.step(sc.poses[i], sc.obstacles[i])
+        # every field set, nothing else; equal to (and printed as) the constructor's
+        assert set(vars(res)) == {f.name for f in dataclasses.fields(StepResult)}
+        ref = StepResult(**_fields(res))
+        assert repr(res) == repr(ref)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            res.ok = False  # type: ignore[misc]
+    assert StepResult._trusted(**_fields(ref)) == ref
+
+
+def test_screen_is_continuous_limit_within_and_inside():
+    # SpeedGuard.screen's one pass: the same q as continuous, the same excess as
+    # limit's, the same answers as within and inside_position_limits, or None where
+    # those decide (no last command, a turn to unwrap, a NaN).
+    rng = np.random.default_rng(20261219)
+    guard = SpeedGuard(ROBOT, 0.01, 2)
+    q0, checks = guard.screen(np.zeros(7))
+    assert checks is None and q0.tolist() == [0.0] * 7
+    limit = (ROBOT.max_speed * 0.01).tolist()
+    seen = {"within": 0, "outside": 0, "inside": 0, "beyond": 0, "none": 0}
+    for i in range(N_RANDOM):
+        last = rng.uniform(ROBOT.lower, ROBOT.upper)
+        guard.last_q = last
+        q = last + rng.normal(size=7) * rng.choice([1e-3, 0.02, 0.5])
+        if i % 7 == 3:
+            q[int(rng.integers(7))] += 2.0 * math.pi  # a turn to unwrap
+        if i % 11 == 5:
+            q[int(rng.integers(7))] = math.nan
+        if i % 5 == 1:  # on a speed limit exactly
+            j = int(rng.integers(7))
+            q[j] = last[j] + limit[j]
+        got, checks = guard.screen(q)
+        want = guard.continuous(q)
+        np.testing.assert_array_equal(got, want)
+        if checks is None:
+            seen["none"] += 1
+            assert not np.all(np.abs(q - last) <= math.pi)
+            continue
+        excess = max(abs(a - b) / v for a, b, v in zip(q.tolist(), last.tolist(), limit,
+                                                        strict=True))  # fmt: skip
+        assert checks == (excess, guard.within(got), guard.inside_position_limits(got))
+        seen["within" if checks[1] else "outside"] += 1
+        seen["inside" if checks[2] else "beyond"] += 1
+    assert min(seen.values()) > 20, seen
+
+
+@pytest.mark.parametrize("k", [3, 40])
+def test_in_range_counts_what_it_drops(k):
+    rng = np.random.default_rng(k)
+    reader = InputReader(0.01, False, 0.2, 1.0, 0.0, True)
+    segs = rng.uniform(-1.2, 1.2, size=(k, 2, 3))
+    segs[0, 1] = 0.0  # an end at the origin
+    segs[1, 0, 2] = math.nan
+    keep, bad = reader._in_range(segs)
+    want = np.all(np.abs(segs) <= 1.0, axis=(1, 2)) & ~np.any(np.all(segs == 0.0, axis=2), 1)
+    np.testing.assert_array_equal(keep, want)
+    assert bad is None if k > 16 else bad == int(np.count_nonzero(~want))
+
+
+def test_dropped_count_with_confidence_and_garbage():
+    # The count comes from the range test, or (with confidences) from the mask.
+    from elbowroom.control.inputs import ObstacleFrame
+
+    av = Avoider(ROBOT, 0.01, 1.0, SafetyVolume(0.1, 0.2), "paper")
+    pose = ROBOT.fk(np.array([0.2, 0.7, 0.1, -1.3, 0.2, 0.5, 0.0]))
+    segs = np.array([[[0.5, 0.2, 0.5], [0.5, 0.3, 0.5]], [[9.0, 0, 0], [9.0, 0, 1]],
+                     [[0.4, 0.2, 0.5], [0.0, 0.0, 0.0]]])  # fmt: skip
+    res = av.step(pose, segs)
+    assert res.dropped == 2 and "obstacles_dropped" in res.flags
+    res = av.step(pose, ObstacleFrame(segs, confidence=[0.0, 1.0, 1.0]))
+    assert res.dropped == 3
+    res = av.step(pose, segs[:1])
+    assert res.dropped == 0 and "obstacles_dropped" not in res.flags
