@@ -257,7 +257,7 @@ def test_step_skips_the_plain_set_when_the_joint_limits_leave_nothing(monkeypatc
     empty too and is not computed (one feasible set per step); the step steers by the
     buffered clearance ("joint_limits_ignored")."""
     from elbowroom import Avoider, SafetyVolume
-    from elbowroom.control import exact as avoidance
+    from elbowroom.control.exact import ExactMethod
     from elbowroom.safety import feasible as F
 
     q = np.array([0.2, 0.6, 0.1, -0.05, 0.3, 0.9, 0.0])  # |q4| < SINGULARITY_MARGIN
@@ -266,13 +266,14 @@ def test_step_skips_the_plain_set_when_the_joint_limits_leave_nothing(monkeypatc
     n = np.cross(pe - ps, [0.0, 0.0, 1.0])
     obs = (pe + 0.25 * n / np.linalg.norm(n))[None]
     calls = []
+    sets = ExactMethod._sets  # every feasible set of a step (compiled or feasible_set)
 
     def counted(*a, **kw):
-        res = F.feasible_set(*a, **kw)
+        res = sets(*a, **kw)
         calls.append(res)
         return res
 
-    monkeypatch.setattr(avoidance, "feasible_set", counted)
+    monkeypatch.setattr(ExactMethod, "_sets", counted)
 
     av = Avoider(ROBOT, dt=0.01, safety=SafetyVolume(0.1, 0.2), method="exact", pole=5.0,
                  hardware_stage=False)  # fmt: skip

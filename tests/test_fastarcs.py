@@ -549,3 +549,38 @@ def test_exact_sets_hand_back_what_they_cannot_compute():
     far[:3, 3] = [5.0, 0.0, 0.3]
     assert F.exact_sets(ROBOT, far, 2, SAFETY, segs, 0.0, 0.0, 1e-4) is None
     assert F.exact_sets(ROBOT, args[1], 2, SAFETY, segs, 0.0, 0.0, 1e-30) is None
+
+
+@needs_numba
+def test_extrapolate_is_the_exact_methods_numpy_look_ahead():
+    # fastarcs.extrapolate against ExactMethod._ahead's numpy expression, bit for bit,
+    # with rows that leave the range (or become NaN) kept at the current position; and
+    # exact_sets with the previous frame equals exact_sets with those positions.
+    from elbowroom.control.exact import ExactMethod
+
+    rng = np.random.default_rng(20261220)
+    method = ExactMethod.__new__(ExactMethod)
+    method.lookahead, method.dt, method.max_range = 0.2, 0.01, 1.5
+    lead = method.lookahead / method.dt
+    pose = ROBOT.fk(np.array([0.2, 0.7, 0.1, -1.3, 0.2, 0.5, 0.0]))
+    flange = np.ascontiguousarray(pose)
+    F.feasible_set(ROBOT, pose, np.zeros((1, 2, 3)), SAFETY)  # (warm)
+    kernel = F.ExactSetsKernel(ROBOT, 2, SAFETY, 0.0, 1e-4)
+    replaced = 0
+    for case in range(200):
+        k = int(rng.integers(0, 9))
+        segs = rng.uniform(-1.0, 1.0, size=(k, 2, 3))
+        prev = segs + rng.normal(size=(k, 2, 3)) * rng.choice([1e-4, 1e-3, 0.01])
+        if k and case % 5 == 0:
+            prev[0, 0, 0] = math.inf  # -inf ahead: the element is kept at segs
+        want = method._ahead(segs, prev)
+        got = FA.extrapolate(segs, prev, lead, method.max_range)
+        np.testing.assert_array_equal(got, want, err_msg=f"case {case}")
+        replaced += int(np.count_nonzero(np.all(got == segs, axis=(1, 2)))) if k else 0
+        a = kernel(flange, segs, None, prev, lead, method.max_range, 0.0, 0.0, F._NO_SPEEDS)
+        b = kernel(flange, segs, None, want, 0.0, 0.0, 0.0, 0.0, F._NO_SPEEDS)
+        _same_set(a.arcs, b.arcs, f"arcs {case}")
+        _same_set(a.clearance, b.clearance, f"clearance {case}")
+        if a.arcs.is_empty:
+            assert a.offending == b.offending
+    assert replaced > 20

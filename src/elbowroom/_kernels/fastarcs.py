@@ -1269,8 +1269,30 @@ def feasible_union(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_ph
 
 
 @_jit
+def extrapolate(segs, prev, lead, max_range):
+    """The exact method's look-ahead positions (``ExactMethod._ahead``): ``segs +
+    (segs - prev) * lead`` (the same IEEE operations, elementwise), an element whose
+    extrapolated coordinates are not all within ``max_range`` (or not finite) kept at
+    ``segs``' position. ``segs``, ``prev`` (K, 2, 3); returns a new (K, 2, 3)."""
+    out = np.empty_like(segs)
+    for k in range(segs.shape[0]):
+        near = True
+        for e in range(2):
+            for i in range(3):
+                x = segs[k, e, i] + (segs[k, e, i] - prev[k, e, i]) * lead
+                out[k, e, i] = x
+                if not abs(x) <= max_range:
+                    near = False
+        if not near:
+            for e in range(2):
+                for i in range(3):
+                    out[k, e, i] = segs[k, e, i]
+    return out
+
+
+@_jit
 def exact_sets(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels,
-               partner, alpha, speeds):  # fmt: skip
+               partner, lead, max_range, alpha, speeds):  # fmt: skip
     """One call for the sets and bounds of one exact-method step (``ExactMethod.step``):
     :func:`feasible_union`, the cut of its clearance set by the joints' limit arcs
     (:func:`joint_cut`) where the step takes it, and :func:`rate_bound1` at ``alpha``
@@ -1283,8 +1305,14 @@ def exact_sets(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, l
 
     Parameters
     ----------
-    geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels, partner
+    geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, levels
         As :func:`feasible_union`.
+    partner : (K, 2, 3)
+        With ``lead == 0``: the predicted positions, as :func:`feasible_union`'s
+        (``segs`` for none). With ``lead > 0``: the previous frame, and the predicted
+        positions are its :func:`extrapolate` by ``lead`` within ``max_range``.
+    lead, max_range : float
+        See ``partner`` (``max_range`` m; unused with ``lead == 0``).
     alpha : float
         Arm angle of the rate bounds, rad.
     speeds : (S, 7) float64
@@ -1302,6 +1330,8 @@ def exact_sets(geom, f, config, lo, hi, segs, seg_radius, r_min, r_max, l_phi, l
     counts = np.zeros(4, dtype=np.int64)
     n_s = speeds.shape[0]
     bounds = np.full(n_s, math.nan)
+    if lead > 0.0:
+        partner = extrapolate(segs, partner, lead, max_range)
     status, sh, wr, per_joint, jc, joints, nj = _preamble(geom, f, config, lo, hi, segs,
                                                           partner)  # fmt: skip
     if status == BAD_OBSTACLE or status == UNREACHABLE:

@@ -46,11 +46,11 @@ from ..kinematics.robot import MAX_JOINT_SPEED, MIN_JOINT_SPEED, Robot
 from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
 from ..safety.feasible import (
     _NO_SPEEDS,
+    ExactSetsKernel,
     _exact_target,
     alpha_rate_bound,
     best_margin_angle,
     clearance_within_joint_limits,
-    exact_sets,
     feasible_set,
     joint_limit_arcs_by_joint,
 )
@@ -181,6 +181,7 @@ class ExactMethod(ArmAngleMethod):
         if self.plan_acceleration:
             rows.append(self._accel_robot[0].max_speed)
         self._speeds = np.ascontiguousarray(rows, dtype=np.float64)
+        self._kernel = ExactSetsKernel(self._guarded, config, safety, joint_margin, arc_tol)
         self._return_filter = None
         self.reset()
 
@@ -211,30 +212,23 @@ class ExactMethod(ArmAngleMethod):
         state = filt.state
         alpha_prev, alpha_prev2 = state.y1, state.y2
         radius = ctx.radius  # (K,) capsule radii or None
-        ahead = None
         prev = self._prev_segs
-        if self.lookahead > 0.0 and prev is not None and prev.shape == segs.shape and segs.size:
-            # Also keep clear of where each element will be after `lookahead` seconds
-            # at its current velocity: the elbow leaves before the arc closes on it.
-            # Each element stands for both positions (feasible_set's `predicted`: the
-            # same arcs as both passed as elements, in one refinement); a position out
-            # of range is replaced by the current one (which costs nothing).
-            ahead = segs + (segs - prev) * (self.lookahead / self.dt)
-            # (max over a flat view: the same test as np.all(..., axis=(1, 2)), cheaper)
-            near = np.abs(ahead).reshape(ahead.shape[0], 6).max(axis=1) <= self.max_range
-            if not near.all():
-                ahead[~near] = segs[~near]
+        # Also keep clear of where each element will be after `lookahead` seconds at its
+        # current velocity (_ahead): the elbow leaves before the arc closes on it.
+        ahead = self.lookahead > 0.0 and prev is not None and prev.shape == segs.shape
+        ahead = ahead and segs.size > 0
         self._prev_segs2 = prev
         self._prev_segs = segs
         # The sets and the rate bounds at alpha_prev in one compiled call where it applies
         # (safety.feasible.exact_sets: the same bits as feasible_set, alpha_rate_bound and
         # clearance_within_joint_limits, which run where it does not).
         speeds = self._speeds if alpha_prev - alpha_prev == 0.0 else _NO_SPEEDS
-        fs = self._sets(ctx, segs, radius, ahead, self.required_margin, alpha_prev, speeds)
+        fs = self._sets(ctx, segs, radius, prev if ahead else None, self.required_margin,
+                        alpha_prev, speeds)  # fmt: skip
         bounds = getattr(fs, "bounds", None) or None  # (an empty list: none computed)
         if (
             fs.arcs.is_empty
-            and (ahead is not None or self.required_margin > 0.0)
+            and (ahead or self.required_margin > 0.0)
             and not (fs.joint_limits.is_empty and not fs.clearance.is_empty)
         ):
             # The buffer (or the predicted positions) leaves nothing within the joint
@@ -364,25 +358,42 @@ class ExactMethod(ArmAngleMethod):
             goal, alpha_f, feasible, avoiding, 0.0, SOLID_NONE, pe, offending, alternatives
         )
 
-    def _sets(self, ctx, segs, radius, ahead, required, alpha, speeds):
-        """The feasible set of this step (``required`` m beyond the volume, ``ahead`` the
-        predicted positions or None): :func:`~elbowroom.safety.feasible.exact_sets` (with
-        the rate bounds of ``speeds`` at ``alpha``) where it applies, else
+    def _sets(self, ctx, segs, radius, prev, required, alpha, speeds):
+        """The feasible set of this step (``required`` m beyond the volume; with ``prev``,
+        the last frame, each element also at its look-ahead position, :meth:`_ahead`):
+        :func:`~elbowroom.safety.feasible.exact_sets` (with the rate bounds of
+        ``speeds`` at ``alpha``) where it applies, else
         :func:`~elbowroom.safety.feasible.feasible_set` (same arcs)."""
         if type(segs) is np.ndarray and segs.dtype == np.float64 and segs.flags.c_contiguous:
             flange = ctx.flange
             if not (flange.flags.c_contiguous and flange.dtype == np.float64):
                 flange = np.ascontiguousarray(flange, dtype=np.float64)
-            sets = exact_sets(
-                self._guarded, flange, self.config, self.safety, segs, self.joint_margin,
-                required, self.arc_tol, radius, ahead, alpha, speeds,
-            )  # fmt: skip
+            if prev is not None and not (prev.dtype == np.float64 and prev.flags.c_contiguous):
+                prev = np.ascontiguousarray(prev, dtype=np.float64)
+            lead = 0.0 if prev is None else self.lookahead / self.dt
+            sets = self._kernel(flange, segs, radius, prev, lead, self.max_range, required,
+                                alpha, speeds)  # fmt: skip
             if sets is not None:
                 return sets
         return feasible_set(
             self._guarded, ctx.pose, segs, self.safety, self.config, self.joint_margin,
-            required, self.arc_tol, radius=radius, predicted=ahead,
+            required, self.arc_tol, radius=radius,
+            predicted=None if prev is None else self._ahead(segs, prev),
         )  # fmt: skip
+
+    def _ahead(self, segs, prev):
+        """Where each element of ``segs`` will be after ``lookahead`` s at the velocity
+        from ``prev`` (the last frame), (K, 2, 3): each element then stands for both
+        positions (feasible_set's ``predicted``: the same arcs as both passed as
+        elements, in one refinement); a position out of range is replaced by the current
+        one (which costs nothing). The compiled path computes the same
+        (``_kernels.fastarcs.extrapolate``)."""
+        ahead = segs + (segs - prev) * (self.lookahead / self.dt)
+        # (max over a flat view: the same test as np.all(..., axis=(1, 2)), cheaper)
+        near = np.abs(ahead).reshape(ahead.shape[0], 6).max(axis=1) <= self.max_range
+        if not near.all():
+            ahead[~near] = segs[~near]
+        return ahead
 
     def _plan_step(self, pose, alpha_prev, alpha_prev2, step, lower, upper, lim, acc=None):
         r"""The arm-angle step within the acceleration the joints allow (``plan_acceleration``).

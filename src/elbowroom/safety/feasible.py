@@ -486,36 +486,66 @@ def exact_sets(
     unreachable pose, a non-finite prediction): the caller then runs the public
     functions, which raise or compute the same result their way.
     """
-    fa = _kernels("auto")
-    if fa is None or not _WARM:  # (the first call: feasible_set warms the lazy kernels up)
-        return None
-    levels = _levels(tol)
-    if levels > _MAX_FAST_LEVELS:
-        return None
-    lo, hi = _limits(robot, margin)
-    rad = np.zeros(segs.shape[0]) if radius is None else np.ascontiguousarray(radius, np.float64)
-    r_lo, r_hi = safety.r_min + required, safety.r_max + required
-    l_phi = _l_phi(robot, safety)
-    ahead = segs if predicted is None else predicted
-    status, iv, counts, bounds = fa.exact_sets(
-        robot.geometry, flange, config, lo, hi, segs, rad, r_lo, r_hi, l_phi, levels, ahead,
-        alpha, speeds,
-    )  # fmt: skip
-    if status == _k.IKStatus.UNREACHABLE or status == fa.BAD_OBSTACLE:
-        return None
-    nj, nc, na, ncut = counts.tolist()
-    end = nj + nc + na
+    kernel = ExactSetsKernel(robot, config, safety, margin, tol)
+    return kernel(flange, segs, radius, predicted, 0.0, 0.0, required, alpha, speeds)
 
-    def make() -> FeasibleResult:
-        args = _union_args(robot, flange, safety, segs, required, tol, radius, predicted)
-        return _union_result(
-            fa, robot, config, safety, lo, hi, args, iv[:end], nj, nc, radius, predicted
-        )
 
-    return ExactSets(
-        _arcset(iv[nj + nc : end]), _arcset(iv[nj : nj + nc]), _arcset(iv[:nj]),
-        _arcset(iv[end:]) if ncut else None, bounds.tolist(), make,
-    )  # fmt: skip
+class ExactSetsKernel:
+    """:func:`exact_sets` for one robot, configuration, volume, joint margin and
+    resolution, with the constants of the call computed once (the exact method keeps
+    one: a control step pays only the call).
+
+    Calling it: ``(flange, segs, radius, partner, lead, max_range, required, alpha,
+    speeds)``, as :func:`exact_sets`, with ``partner`` the predicted positions (``lead``
+    0) or the previous frame (``lead`` > 0: the predicted positions are
+    ``_kernels.fastarcs.extrapolate(segs, partner, lead, max_range)``, the exact
+    method's look-ahead). Returns :class:`ExactSets` or None (see :func:`exact_sets`).
+    """
+
+    __slots__ = ("_fa", "_geometry", "_hi", "_l_phi", "_levels", "_lo", "_robot", "_safety",
+                 "_tol", "config", "margin")  # fmt: skip
+
+    def __init__(self, robot, config: int, safety, margin: float, tol: float) -> None:
+        self._robot, self.config, self._safety, self.margin, self._tol = (
+            robot, config, safety, margin, tol
+        )  # fmt: skip
+        self._fa = _kernels("auto")
+        self._levels = _levels(tol)
+        self._geometry = robot.geometry
+        self._lo, self._hi = _limits(robot, margin)
+        self._l_phi = _l_phi(robot, safety)
+
+    def __call__(self, flange, segs, radius, partner, lead, max_range, required, alpha, speeds):
+        fa = self._fa
+        if fa is None or not _WARM or self._levels > _MAX_FAST_LEVELS:
+            return None  # (_WARM: the process's first feasible_set warms the lazy kernels)
+        k = segs.shape[0]
+        rad = np.zeros(k) if radius is None else np.ascontiguousarray(radius, np.float64)
+        safety = self._safety
+        status, iv, counts, bounds = fa.exact_sets(
+            self._geometry, flange, self.config, self._lo, self._hi, segs, rad,
+            safety.r_min + required, safety.r_max + required, self._l_phi, self._levels,
+            segs if partner is None else partner, lead, max_range, alpha, speeds,
+        )  # fmt: skip
+        if status == _k.IKStatus.UNREACHABLE or status == fa.BAD_OBSTACLE:
+            return None
+        nj, nc, na, ncut = counts.tolist()
+        end = nj + nc + na
+
+        def make() -> FeasibleResult:
+            predicted = partner
+            if partner is not None and lead > 0.0:
+                predicted = fa.extrapolate(segs, partner, lead, max_range)
+            robot, config = self._robot, self.config
+            args = _union_args(robot, flange, safety, segs, required, self._tol, radius,
+                               predicted)  # fmt: skip
+            return _union_result(fa, robot, config, safety, self._lo, self._hi, args,
+                                 iv[:end], nj, nc, radius, predicted)  # fmt: skip
+
+        return ExactSets(
+            _arcset(iv[nj + nc : end]), _arcset(iv[nj : nj + nc]), _arcset(iv[:nj]),
+            _arcset(iv[end:]) if ncut else None, bounds.tolist(), make,
+        )  # fmt: skip
 
 
 #: Set by the first compiled :func:`feasible_set` of the process (:func:`_fast_feasible`).
