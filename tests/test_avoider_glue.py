@@ -85,7 +85,7 @@ def test_in_range_counts_what_it_drops(k):
     keep, bad = reader._in_range(segs)
     want = np.all(np.abs(segs) <= 1.0, axis=(1, 2)) & ~np.any(np.all(segs == 0.0, axis=2), 1)
     np.testing.assert_array_equal(keep, want)
-    assert bad is None if k > 16 else bad == int(np.count_nonzero(~want))
+    assert bad == int(np.count_nonzero(~want)) or (bad is None and k > 16)
 
 
 def test_dropped_count_with_confidence_and_garbage():
@@ -102,3 +102,33 @@ def test_dropped_count_with_confidence_and_garbage():
     assert res.dropped == 3
     res = av.step(pose, segs[:1])
     assert res.dropped == 0 and "obstacles_dropped" not in res.flags
+
+
+def test_compiled_range_test_is_the_plain_one():
+    # _kernels.fastinputs.in_range (element_kept compiled) against the plain-float loop
+    # (the same function), on NaN, Inf, out-of-range, boundary and origin elements.
+    from elbowroom._kernels import load
+    from elbowroom.control import inputs as I
+
+    kern = load("fastinputs")
+    if kern is None:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(20261221)
+    for case in range(200):
+        k = int(rng.integers(0, 12))
+        segs = rng.uniform(-1.3, 1.3, size=(k, 2, 3))
+        mask = rng.random((k, 2, 3))
+        segs[mask < 0.03] = math.nan
+        segs[(mask > 0.03) & (mask < 0.05)] = -math.inf
+        segs[(mask > 0.05) & (mask < 0.08)] = 1.0  # on the limit: kept
+        if k and case % 3 == 0:
+            segs[int(rng.integers(k)), int(rng.integers(2))] = 0.0
+        for drop in (True, False):
+            keep = np.empty(k, dtype=bool)
+            bad = kern.in_range(segs, 1.0, drop, keep)
+            want = [I.element_kept(*row, 1.0, drop) for row in segs.reshape(k, 6).tolist()]
+            assert keep.tolist() == want and bad == want.count(False), case
+            reader = InputReader(0.01, False, 0.2, 1.0, 0.0, drop)
+            reader._kernel = None  # the plain-float way
+            ref, ref_bad = reader._in_range(segs)
+            assert ref.tolist() == want and ref_bad in (None, bad), case

@@ -15,6 +15,7 @@ module                 kernels
 :mod:`.fastarcs`       the exact method's feasible sets (``safety.feasible``)
 :mod:`.fastdp`         hindsight's recursion, the preview check
 :mod:`.fastssm`        the SSM supervisor's separation, limits, path poses, stop plan
+:mod:`.fastinputs`     the control step's obstacle range test
 =====================  ===========================================================
 
 Compilation and its cache

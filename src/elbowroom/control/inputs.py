@@ -94,6 +94,15 @@ class InputReader:
         self.min_confidence = min_confidence
         self.drop_origin = drop_origin
         self.reset()
+        # The compiled range test and pose check (numba), or None: plain floats.
+        from .._kernels import load
+
+        self._kernel = load("fastinputs")
+        self._pose_ok = None
+        if self._kernel is not None:
+            one = np.zeros((1, 2, 3))
+            self._kernel.in_range(one, 1.0, True, np.empty(1, dtype=bool))  # (warm up)
+            self._pose_ok = load("fastik").pose_ok
 
     def reset(self) -> None:
         """Forget the obstacle memory and the clock."""
@@ -137,11 +146,21 @@ class InputReader:
             self.count += 1
 
     # ------------------------------------------------------------------ pose
-    @staticmethod
-    def pose(pose) -> np.ndarray:
+    def pose(self, pose) -> np.ndarray:
         """The target pose, checked; raises InputError naming ``pose``."""
-        # Plain-float check of an ordinary float64 (4, 4) pose (robot._fast_rows);
-        # anything it is unsure about goes through the full check and its messages.
+        # The compiled check of an aligned writeable C-contiguous float64 (4, 4) pose, else
+        # the plain-float one (robot._fast_rows; the same predicate, _ik_core.pose_ok);
+        # anything they are unsure about goes through the full check and its messages.
+        ok = self._pose_ok
+        if (
+            ok is not None
+            and type(pose) is np.ndarray
+            and pose.shape == (4, 4)
+            and pose.dtype == np.float64
+            and pose.flags.carray
+            and ok(pose)
+        ):
+            return pose
         if _fast_rows(pose, 0.0, 0, None) is None:
             pose = as_pose(pose)
             if pose.shape != (4, 4):
@@ -287,10 +306,17 @@ class InputReader:
 
     def _in_range(self, segs: np.ndarray) -> tuple[np.ndarray, int | None]:
         """Elements that are finite, within ``max_range`` and (with ``drop_origin``) have
-        no end exactly at the origin, shape (K,) bool, and how many are not (None: not
-        counted). Plain floats for the few elements of a control step, numpy for many."""
+        no end exactly at the origin (:func:`element_kept`), shape (K,) bool, and how many
+        are not (None: not counted). Compiled where numba is
+        (``_kernels.fastinputs.in_range``, an aligned writeable C-contiguous float64
+        array), else plain floats for the few elements of a control step, numpy for
+        many."""
         k = segs.shape[0]
         limit = self.max_range
+        kern = self._kernel
+        if kern is not None and segs.dtype == np.float64 and segs.flags.carray:
+            keep = np.empty(k, dtype=bool)
+            return keep, kern.in_range(segs, limit, self.drop_origin, keep)
         if k > 16:
             keep = np.all(np.abs(segs) <= limit, axis=(1, 2))  # NaN compares False
             if self.drop_origin:
@@ -298,18 +324,29 @@ class InputReader:
             return keep, None
         out = np.ones(k, dtype=bool)
         bad = 0
+        drop = self.drop_origin
         for i, (a, b, c, d, e, f) in enumerate(segs.reshape(k, 6).tolist()):
-            if not (
-                -limit <= a <= limit
-                and -limit <= b <= limit
-                and -limit <= c <= limit
-                and -limit <= d <= limit
-                and -limit <= e <= limit
-                and -limit <= f <= limit
-            ) or (self.drop_origin and ((a == b == c == 0.0) or (d == e == f == 0.0))):
+            if not element_kept(a, b, c, d, e, f, limit, drop):
                 out[i] = False
                 bad += 1
         return out, bad
+
+
+def element_kept(a, b, c, d, e, f, limit, drop_origin) -> bool:
+    """The range test of one element with ends (a, b, c) and (d, e, f), m: every
+    coordinate within ``limit`` (False for a NaN) and, with ``drop_origin``, no end
+    exactly at the origin. Plain floats; compiled as it is in
+    :mod:`elbowroom._kernels.fastinputs`."""
+    if not (
+        -limit <= a <= limit
+        and -limit <= b <= limit
+        and -limit <= c <= limit
+        and -limit <= d <= limit
+        and -limit <= e <= limit
+        and -limit <= f <= limit
+    ):
+        return False
+    return not (drop_origin and ((a == b == c == 0.0) or (d == e == f == 0.0)))
 
 
 def _finite_elements(obstacles) -> tuple[np.ndarray, int, np.ndarray]:

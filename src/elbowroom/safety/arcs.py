@@ -48,6 +48,13 @@ def wrap_angle(angle):
     return float(w) if w.ndim == 0 else w
 
 
+def _finite(value, name: str) -> float:
+    """:func:`~elbowroom._checks.finite_scalar`, a finite float unchanged without the call."""
+    if type(value) is float and value - value == 0.0:
+        return value
+    return finite_scalar(value, name)
+
+
 def _wrap(a: float) -> float:
     """:func:`wrap_angle` of one float (Python's ``%`` is numpy's ``remainder``)."""
     if -_PI < a <= _PI:
@@ -105,7 +112,7 @@ class ArcSet:
     -3.0
     """
 
-    __slots__ = ("_iv", "_pieces")
+    __slots__ = ("_comp", "_iv", "_pieces")
 
     #: Above this many pairs :meth:`intersect` uses numpy; below, plain floats.
     _SMALL = 64
@@ -277,7 +284,16 @@ class ArcSet:
         ``start`` is in [-pi, pi); an arc through pi has ``end > pi``; the full
         circle is ``(-pi, pi)``.
         """
-        alpha = finite_scalar(alpha, "alpha")
+        alpha = _finite(alpha, "alpha")
+        memo = getattr(self, "_comp", None)  # the last query (the set is immutable)
+        if memo is not None and memo[0] == alpha:
+            return memo[1]
+        comp = self._component(alpha)
+        self._comp = (alpha, comp)
+        return comp
+
+    def _component(self, alpha: float):
+        """:meth:`component` of a finite float."""
         if not self.contains(alpha):
             return None
         if self.is_full:
@@ -296,7 +312,7 @@ class ArcSet:
 
         Ties go to the smaller end point of the stored intervals.
         """
-        alpha = finite_scalar(alpha, "alpha")
+        alpha = _finite(alpha, "alpha")
         if self.is_empty:
             return None
         if self._contains1(alpha):
@@ -316,7 +332,7 @@ class ArcSet:
         point closer to ``target`` on the circle (ties: the arc's start), in
         (-pi, pi]; None if ``start`` is not a member.
         """
-        target = finite_scalar(target, "target")
+        target = _finite(target, "target")
         comp = self.component(start)
         if comp is None:
             return None
