@@ -18,6 +18,8 @@ from elbowroom.experiments.scenarios import paper_experiment
 ROBOT = Robot.iiwa7()
 #: Random joint vectors per check.
 N_RANDOM = 400
+#: Sample time of the guards' searches, s (the paper's 50-60 ms class: boxes of cm).
+DT = 0.05
 
 
 def _fields(res) -> dict:
@@ -132,3 +134,75 @@ def test_compiled_range_test_is_the_plain_one():
             reader._kernel = None  # the plain-float way
             ref, ref_bad = reader._in_range(segs)
             assert ref.tolist() == want and ref_bad in (None, bad), case
+
+
+def _moving_poses(rng, n):
+    """A joint path at constant speed with noise of a random size, and its poses."""
+    q0 = rng.uniform(ROBOT.lower * 0.8, ROBOT.upper * 0.8)
+    speed = rng.normal(size=7) * 0.01
+    noise = rng.normal(size=(n, 7)) * rng.choice([1e-7, 1e-6, 1e-3, 0.03])
+    qs = q0 + np.arange(n)[:, None] * speed + noise
+    return qs, ROBOT.fk(qs)
+
+
+def _speed_excess(guard, last):
+    """The speed guard's excess of a joint vector relative to ``last`` (the general way)."""
+
+    def excess(q):
+        return float(np.max(np.abs(guard.continuous(q) - last) / (ROBOT.max_speed * DT)))
+
+    return excess
+
+
+def test_compiled_guard_searches_are_the_python_ones():
+    # The speed guard's scan (fastdp.speed_scan), the acceleration guard's scan
+    # (fastdp.accel_scan) and bisection (fastdp.accel_bisect) against the same guards
+    # with the compiled searches off (their Python loops), on random command histories.
+    from elbowroom.control.accel_guard import AccelGuard
+    from elbowroom.control.filter import CriticallyDampedFilter
+
+    fast, slow = AccelGuard(ROBOT, DT, 2), AccelGuard(ROBOT, DT, 2)
+    if fast._fastdp is None:
+        pytest.skip("numba not installed")
+    slow._fastdp = None
+    sg_fast, sg_slow = SpeedGuard(ROBOT, DT, 2), SpeedGuard(ROBOT, DT, 2)
+    sg_slow._fastdp = None
+    rng = np.random.default_rng(20261222)
+    seen = {"inside": 0, "outside": 0, "limited": 0, "unwrapped": 0}
+    for case in range(120):
+        qs, poses = _moving_poses(rng, 4)
+        for g in (fast, slow):
+            g.push(None)
+            for q in qs[:3]:
+                g.push(q)
+        last = qs[2].copy()
+        if case % 5 == 0:
+            last[0] += 2.0 * math.pi  # a turn to unwrap
+            seen["unwrapped"] += 1
+        for g in (sg_fast, sg_slow):
+            g.last_q = last
+        rows = poses[3].tolist()
+        alpha = float(ROBOT.arm_angle(qs[2]))
+        cands = alpha + np.linspace(-0.05, 0.05, 41)
+        box = fast.box()
+        got, want = fast._scan(rows, cands, box), slow._scan(rows, cands, box)
+        np.testing.assert_array_equal(got, want, err_msg=f"accel scan {case}")
+        seen["inside"] += int(got.sum())
+        seen["outside"] += int((~got).sum())
+        ik_f = sg_fast._ik_function(rows)
+        ik_s = sg_slow._ik_function(rows)
+        exc = _speed_excess(sg_fast, last)
+        assert sg_fast._scan(ik_f, cands.tolist(), exc) == sg_slow._scan(ik_s, cands.tolist(),
+                                                                           exc), case  # fmt: skip
+        here = float(ROBOT.arm_angle(qs[3]))  # the anchor: the path's own arm angle
+        target = here + float(rng.normal()) * 0.3
+        q_t, st = ROBOT.ik_q(poses[3], target, 2)
+        res = []
+        for g in (fast, slow):
+            filt = CriticallyDampedFilter(5.0, DT, alpha)
+            res.append(g.limit(filt, rows, here, here, target, np.array(q_t), st,
+                               sg_fast.continuous, last))  # fmt: skip
+        assert res[0][0] == res[1][0] and res[0][2:] == res[1][2:], case
+        np.testing.assert_array_equal(res[0][1], res[1][1])
+        seen["limited"] += bool(res[0][3])
+    assert min(seen.values()) > 3, seen

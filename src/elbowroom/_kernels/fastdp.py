@@ -202,3 +202,101 @@ def speed_golden(geom, flange, config, lo, hi, last, limit, iters):
     if fc < 0.0 or fd < 0.0:
         return -1, 0.0
     return 0, 0.0
+
+
+@_jit
+def _accel_excess(q, last, lower, upper, box_lo, box_hi, h_acc):
+    """``AccelGuard.limit``'s ``solve`` after the IK: ``q`` (7,) unwrapped relative to
+    ``last`` (``SpeedGuard.continuous``: joints more than pi away turned back by whole
+    turns), clipped into ``[lower, upper]``, and its excess over the box
+    ``[box_lo, box_hi]`` in units of ``h_acc`` (``AccelGuard._excess_fn``: the same
+    operations in the same order). NaN where a joint is not finite (the caller's
+    general way decides)."""
+    pi = math.pi
+    plain = True
+    for j in range(7):
+        d = q[j] - last[j]
+        if not (-pi <= d <= pi):
+            plain = False
+        if not math.isfinite(q[j]):
+            return math.nan
+    two_pi = 2.0 * np.pi
+    worst = -math.inf
+    for j in range(7):
+        x = q[j]
+        if not plain:
+            jump = x - last[j]
+            if abs(jump) > np.pi:
+                x = x - two_pi * np.rint(jump / two_pi)
+        ql, qu = lower[j], upper[j]
+        if not ql <= x <= qu:
+            x = ql if x < ql else qu
+        a, b = box_lo[j] - x, x - box_hi[j]
+        e = (a if a >= b else b) / h_acc[j]
+        worst = e if e > worst else worst
+    return worst
+
+
+@_jit
+def accel_bisect(geom, flange, config, anchor, alpha_f, last, lower, upper, box_lo, box_hi,
+                 h_acc, iters):  # fmt: skip
+    """The bisection of ``AccelGuard.limit``: the largest fraction ``lo`` of the step
+    from ``anchor`` to ``alpha_f`` (rad) found in ``iters`` halvings at which the IK at
+    ``flange`` (4, 4) lies in the box (:func:`_accel_excess` <= 0; an unreachable angle
+    is outside). Returns ``(ok, lo)``; ``ok`` False where a trial angle's joints are not
+    finite (the caller repeats the search its general way)."""
+    q = np.empty(7)
+    lo, hi = 0.0, 1.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if ik_into(geom, flange, anchor + mid * (alpha_f - anchor), config, q) == UNREACHABLE:
+            hi = mid
+            continue
+        e = _accel_excess(q, last, lower, upper, box_lo, box_hi, h_acc)
+        if e != e:
+            return False, lo
+        if e <= 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return True, lo
+
+
+@_jit
+def speed_scan(geom, flange, config, alphas, last, limit):
+    """The scan of ``SpeedGuard._anchor`` (``SpeedGuard._scan``): per arm angle of
+    ``alphas`` (M,) the score of :func:`_score` (inf where unreachable, the excess, -1.0
+    where not plain: the caller computes that one its general way). Returns (M,)."""
+    q = np.empty(7)
+    out = np.empty(alphas.shape[0])
+    for i in range(alphas.shape[0]):
+        out[i] = _score(geom, flange, config, alphas[i], last, limit, q)
+    return out
+
+
+@_jit
+def accel_scan(geom, flange, config, alphas, last, lower, upper, box_lo, box_hi):
+    """``AccelGuard._scan``: per arm angle of ``alphas`` (M,) whether the IK at ``flange``
+    is reachable and its joints, unwrapped relative to ``last`` (joints more than pi
+    away turned back by whole turns, as the numpy expression), clipped into
+    ``[lower, upper]``, lie in the box ``[box_lo, box_hi]``. Returns bool (M,)."""
+    q = np.empty(7)
+    two_pi = 2.0 * np.pi
+    out = np.empty(alphas.shape[0], dtype=np.bool_)
+    for i in range(alphas.shape[0]):
+        inside = ik_into(geom, flange, alphas[i], config, q) != UNREACHABLE
+        for j in range(7):
+            if not inside:
+                break
+            x = q[j]
+            jump = x - last[j]
+            if abs(jump) > np.pi:
+                x = x - two_pi * np.rint(jump / two_pi)
+            ql, qu = lower[j], upper[j]
+            if x < ql:
+                x = ql
+            elif x > qu:
+                x = qu
+            inside = box_lo[j] <= x <= box_hi[j]
+        out[i] = inside
+    return out

@@ -97,6 +97,17 @@ class AccelGuard:
         from .._kernels import load
 
         self._fastik = load("fastik")  # None: the plain-float core
+        # The compiled bisection (fastdp.accel_bisect), with the compiled IK only.
+        self._fastdp = load("fastdp") if self._fastik is not None else None
+        self._limits = (np.array(self._lower), np.array(self._upper))
+        if self._fastdp is not None:  # compiled (or loaded from numba's cache) here
+            geom = robot.geometry
+            flange = np.eye(4)
+            flange[2, 3] = sum(geom)  # the arm stretched upright (the result is unused)
+            z = np.zeros(7)
+            self._fastdp.accel_bisect(geom, flange, config, 0.0, 0.1, z, *self._limits, z, z,
+                                      self._h_acc, 1)  # fmt: skip
+            self._fastdp.accel_scan(geom, flange, config, np.zeros(1), z, *self._limits, z, z)
         self.last3_q: np.ndarray | None = None
         self.last_q: np.ndarray | None = None
         self.last2_q: np.ndarray | None = None
@@ -250,6 +261,14 @@ class AccelGuard:
         unwrapped relative to the last command and clipped into the position limits as
         in :meth:`excess`."""
         geom, cfg, fast = self.robot.geometry, self.config, self._fastik
+        if self._fastdp is not None:  # the same in one compiled loop (fastdp.accel_scan)
+            return self._fastdp.accel_scan(
+                geom, np.array(rows, dtype=np.float64), cfg,
+                np.ascontiguousarray(alphas, dtype=np.float64),
+                np.array(self.last_q, dtype=np.float64), *self._limits,
+                np.ascontiguousarray(box[0], dtype=np.float64),
+                np.ascontiguousarray(box[1], dtype=np.float64),
+            )  # fmt: skip
         if fast is None:
             pose = np.asarray(rows, dtype=float)[None]
             qs, sts = _k.ik_vectorized(geom, pose, alphas, np.full(1, cfg))
@@ -267,7 +286,8 @@ class AccelGuard:
         inside = np.all((qs >= lo) & (qs <= hi), axis=1)
         return inside & (sts != _k.IKStatus.UNREACHABLE)
 
-    def limit(self, filt, rows, alpha_prev, alpha_prev2, alpha_f, q, status, continuous):
+    def limit(self, filt, rows, alpha_prev, alpha_prev2, alpha_f, q, status, continuous,
+              last=None):  # fmt: skip
         """Bound the arm-angle step (module docstring, steps 1-3).
 
         Parameters
@@ -282,6 +302,9 @@ class AccelGuard:
             The requested arm angle, rad; ``q`` (7,) and ``status`` its IK.
         continuous : callable
             Unwraps joint angles relative to the last command.
+        last : array, shape (7,), optional
+            That last command (``SpeedGuard.last_q``): with it, the bisection runs
+            compiled (``fastdp.accel_bisect``, the same operations, so the same share).
 
         Returns
         -------
@@ -340,17 +363,35 @@ class AccelGuard:
             q_a, st_a, e_a = solve(anchor)
             if e_a > 0.0:  # the vectorized IK and the scalar one differ by rounding only
                 return alpha_f, q, status, False, False
-        lo, hi = 0.0, 1.0  # share of the step from the anchor to alpha_f
-        for _ in range(BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            _, _, e = solve(anchor + mid * (alpha_f - anchor))
-            if e <= 0.0:
-                lo = mid
-            else:
-                hi = mid
+        lo = self._bisect(flange if self._fastik is not None else None, anchor, alpha_f,
+                          last, plain, box)  # fmt: skip
+        if lo is None:
+            lo, hi = 0.0, 1.0  # share of the step from the anchor to alpha_f
+            for _ in range(BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                _, _, e = solve(anchor + mid * (alpha_f - anchor))
+                if e <= 0.0:
+                    lo = mid
+                else:
+                    hi = mid
         alpha = anchor + lo * (alpha_f - anchor)
         qa, st, e = solve(alpha)
         if qa is None or e > 0.0:  # rounding at the bisection's end: the anchor holds
             alpha, qa, st = anchor, q_a, st_a
         filt.replace_output(alpha)
         return alpha, qa, st, True, True
+
+    def _bisect(self, flange, anchor, alpha_f, last, plain, box) -> float | None:
+        """The bisection of :meth:`limit` compiled (``fastdp.accel_bisect``): the share of
+        the step, or None where the Python loop decides (no compiled IK, no last command,
+        a box from a non-finite history, a trial angle with a non-finite joint)."""
+        dp = self._fastdp
+        if dp is None or flange is None or last is None or plain is None:
+            return None
+        lower, upper = self._limits
+        ok, lo = dp.accel_bisect(
+            self.robot.geometry, flange, self.config, float(anchor), float(alpha_f),
+            np.array(last, dtype=np.float64), lower, upper, box[0], box[1], self._h_acc,
+            BISECTIONS,
+        )  # fmt: skip
+        return lo if ok else None

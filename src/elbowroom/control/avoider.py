@@ -524,7 +524,7 @@ class Avoider:
             # filter from rest, the commands keep their speed).
             a1, a2 = self._alphas
             alpha_f, q, status, limited, within = accel.limit(
-                self.filter, rows, a1, a2, alpha_f, q, status, guard.continuous
+                self.filter, rows, a1, a2, alpha_f, q, status, guard.continuous, guard.last_q
             )
             if limited:
                 flags.append("accel_limited")

@@ -222,6 +222,7 @@ class SpeedGuard:
         q = np.zeros(7)
         dp.speed_bisect(geom, flange, self.config, 0.0, 0.1, q, self._step_arr, 1)
         dp.speed_golden(geom, flange, self.config, 0.0, 0.1, q, self._step_arr, 1)
+        dp.speed_scan(geom, flange, self.config, np.zeros(1), q, self._step_arr)
 
     def _last_arr(self) -> np.ndarray:
         """The last command as a new float64 array (for the compiled searches: always
@@ -253,6 +254,14 @@ class SpeedGuard:
                 qa, st = ik(a)
                 scores.append(math.inf if st == _k.IKStatus.UNREACHABLE else excess(qa))
             return scores
+        dp = self._fastdp
+        if dp is not None:  # the same scores in one compiled loop (fastdp.speed_scan)
+            scores = dp.speed_scan(
+                self.robot.geometry, ik.flange, self.config, np.array(cands, dtype=np.float64),
+                self._last_arr(), self._step_arr,
+            ).tolist()  # fmt: skip
+            # (-1.0: a turn to unwrap or a non-finite joint, excess's general way)
+            return [excess(ik(a)[0]) if s < 0.0 else s for a, s in zip(cands, scores, strict=True)]
         n = len(cands)
         q = np.empty((n, 7))
         status = np.empty(n, dtype=np.int8)
