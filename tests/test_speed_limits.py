@@ -145,6 +145,11 @@ class _Counting:
         self.calls.append(("golden", int(state)))
         return state, alpha
 
+    def speed_scan(self, *args):
+        scores = self.module.speed_scan(*args)
+        self.calls.append(("scan", int(scores.size)))
+        return scores
+
 
 def _singular_path():
     """The line over the base axis of the shoulder-singularity test, with a wobble."""
@@ -172,7 +177,7 @@ def test_compiled_speed_searches_equal_the_python_loops(method):
         results[compiled] = [av.step(p, None) for p in _singular_path()]
         if compiled:
             kinds = {kind for kind, _ in counting.calls}
-            assert kinds == {"bisect", "golden"}, counting.calls  # both searches ran
+            assert kinds == {"bisect", "golden", "scan"}, counting.calls  # all searches ran
     for a, b in zip(results[True], results[False], strict=True):
         assert np.array_equal(a.q, b.q) and a.alpha_f == b.alpha_f and a.flags == b.flags
 
