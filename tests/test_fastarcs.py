@@ -584,3 +584,33 @@ def test_extrapolate_is_the_exact_methods_numpy_look_ahead():
         if a.arcs.is_empty:
             assert a.offending == b.offending
     assert replaced > 20
+
+
+def test_small_merge_equals_numpy(monkeypatch):
+    # arcs._merge's plain-float path (up to _SMALL_MERGE intervals) against its numpy
+    # path, bit for bit: overlapping, nested, touching, repeated and single-point
+    # intervals in random order.
+    rng = np.random.default_rng(20261223)
+    cases = []
+    for _ in range(300):
+        n = int(rng.integers(2, A._SMALL_MERGE + 1))
+        lo = rng.choice(np.round(rng.uniform(-math.pi, math.pi, 6), 2), size=n)
+        width = rng.choice([0.0, 0.01, 0.3, 1.0], size=n)
+        iv = np.stack([lo, np.minimum(lo + width, math.pi)], axis=-1)
+        cases.append(iv)
+    small = [A._merge(iv) for iv in cases]
+    monkeypatch.setattr(A, "_SMALL_MERGE", 0)
+    for iv, got in zip(cases, small, strict=True):
+        want = A._merge(iv)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+
+
+def test_measure_of_few_arcs_is_numpys_sum():
+    # ArcSet.measure sums fewer than 8 pieces in plain floats: numpy's own order there.
+    rng = np.random.default_rng(20261224)
+    for n in range(1, 12):
+        for _ in range(50):
+            ends = np.sort(rng.uniform(-math.pi, math.pi, 2 * n)).reshape(n, 2)
+            s = ArcSet._from_canonical(ends)
+            assert s.measure == float(np.sum(ends[:, 1] - ends[:, 0]))

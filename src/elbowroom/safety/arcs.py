@@ -204,7 +204,13 @@ class ArcSet:
     @property
     def measure(self) -> float:
         """Total angular width, rad, in [0, 2 pi]."""
-        return float(np.sum(self._iv[:, 1] - self._iv[:, 0]))
+        iv = self._iv
+        if iv.shape[0] < 8:  # numpy sums fewer than 8 terms one after the other: the same
+            total = 0.0
+            for lo, hi in self._list():
+                total += hi - lo
+            return total
+        return float(np.sum(iv[:, 1] - iv[:, 0]))
 
     @property
     def _wraps(self) -> bool:
@@ -400,10 +406,28 @@ def _start(piece: tuple[float, float]) -> float:
     return piece[0]
 
 
+#: Up to this many intervals :func:`_merge` runs in plain floats (numpy's per-call
+#: overhead, ~15 us for its six calls, is most of the work for the few arcs of a step).
+_SMALL_MERGE = 16
+
+
 def _merge(iv: np.ndarray) -> np.ndarray:
     """Sort and merge overlapping or touching intervals (n, 2)."""
-    if iv.shape[0] <= 1:
+    n = iv.shape[0]
+    if n <= 1:
         return iv.copy()
+    if n <= _SMALL_MERGE:
+        # The same in plain floats: a stable sort by start, then a new group wherever an
+        # interval begins after every earlier one ended (the running maximum of the ends
+        # is the current group's), each group's end its largest (as _intersect_small).
+        merged: list[list[float]] = []
+        for lo, hi in sorted(iv.tolist(), key=_start):
+            if merged and not lo > merged[-1][1]:
+                if hi > merged[-1][1]:
+                    merged[-1][1] = hi
+            else:
+                merged.append([lo, hi])
+        return np.array(merged, dtype=float)
     iv = iv[np.argsort(iv[:, 0], kind="stable")]
     # A new group starts where an interval begins after every earlier one ended.
     run_max = np.maximum.accumulate(iv[:, 1])

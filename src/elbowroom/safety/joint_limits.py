@@ -324,7 +324,7 @@ def joint_limit_arcs_by_joint(
         margin = positive_scalar(margin, "margin", allow_zero=True)
         return _joint_arcs(robot, _joint_sinusoids(robot, pose, config), margin)
     per_joint, counts, _ = _fast_joint_arcs(fa, robot, pose, config, margin, "margin")
-    return tuple(_arcset(per_joint[j, : counts[j]].copy()) for j in range(7))
+    return tuple(_arcset(per_joint[j, :n].copy()) for j, n in enumerate(counts.tolist()))
 
 
 def _fast_joint_arcs(fa, robot, pose, config, margin, name):
