@@ -23,7 +23,10 @@ from elbowroom.experiments.scenarios import paper_experiment
 
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
-KERNEL_MODULES = ("fastik", "fastgeom_numba", "fastarcs", "fastdp", "fastinputs")
+KERNEL_MODULES = (
+    "fastik", "fastgeom_numba", "fastarcs", "fastarcs_sets", "fastarcs_joints", "fastarcs_bounds",
+    "fastarcs_refine", "fastdp", "fastinputs",
+)  # fmt: skip
 #: Steps of the paper experiment run after construction (its obstacles approach the
 #: elbow and leave again in the first 400 samples).
 N_STEPS = 400

@@ -1,0 +1,418 @@
+"""Compiled certified branch and bound of the clearance arcs (part of :mod:`.fastarcs`).
+
+Each element refined depth first by halving (:func:`_refine`), all elements in one
+pass (:func:`_refine_all`), and the clearance sets built from them (module docstring
+of :mod:`.fastarcs`, "Deviation from the reference"). Reference:
+:mod:`elbowroom.safety.clearance` (``tests/test_fastarcs.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kinematics._ik_core import UNREACHABLE
+from ..safety.clearance import CERT_SLACK
+from ._jit import make_jit
+from .fastarcs_bounds import ALL_TERMS, PAIR_TERMS, _cell_terms, _table, _terms, finite
+from .fastarcs_sets import (
+    BAD_OBSTACLE,
+    COARSE_BITS,
+    FILES,
+    PI,
+    SPLIT_BITS,
+    TWO_PI,
+    _copy,
+    _grow,
+    _set_full,
+    intersect,
+)
+
+# The constants are the reference modules' own (one definition each); numba freezes
+# them into the machine code, and make_jit keys the cache on their values and FILES.
+_jit = make_jit(globals(), FILES)
+
+
+@_jit
+def _append_cell(cells, n, lo, hi):
+    """Append the finest-level cell range [lo, hi) to ``cells[:n]`` (merged with the last
+    range where they touch; the array doubled when full); the array and the new n."""
+    if n > 0 and cells[n - 1, 1] == lo:
+        cells[n - 1, 1] = hi
+        return cells, n
+    if n >= cells.shape[0]:
+        grown = np.empty((2 * cells.shape[0], 2), dtype=np.int64)
+        grown[:n] = cells[:n]
+        cells = grown
+    cells[n, 0] = lo
+    cells[n, 1] = hi
+    return cells, n + 1
+
+
+@_jit
+def _refine(
+    el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b, stop
+):
+    """Certified {alpha : Phi_k >= 0} of one element in finest-grid integer cells.
+
+    Depth-first halving from the whole circle (module docstring). A cell carries
+    the values of its solids' terms at its two end points: a term is known to be
+    >= ``mean - b`` and <= ``mean + b`` on the cell (``b`` = ``lip`` times half
+    the width, the Lipschitz bound), so a split costs one evaluation (the shared
+    midpoint), and a term certified above ``CERT_SLACK`` on a cell is dropped for
+    its sub-cells (it cannot decide the sign of the minimum there). Leaves of the
+    finest grid, and cells at the reference's levels whose bound is below
+    ``CERT_SLACK``, are labelled by the sign at their midpoint, as in the
+    reference. Writes merged ``[lo, hi)`` integer cells to ``cells`` (n, 2) int64
+    and returns ``(cells, n)``. Work arrays (depth = ``5 + 5 levels``): ``st_i``
+    (depth + 3, 3) int64, the stack's (depth, index, term mask); ``st_a``, ``st_b``
+    (depth + 3, 6), its cells' term values at their two end points (the last row of
+    ``st_a`` is scratch).
+
+    With ``mask0 = PAIR_TERMS`` the element's predicted position (row ``K + k`` of
+    ``el``, Lipschitz bound ``lip2``) is refined in the same pass: its three terms
+    are three more bits of the mask, each certified with its own position's bound,
+    and a cell is feasible where all six are. Each position's decisions are the
+    ones its own refinement would take at that cell (the rules above, per
+    position: a midpoint label below ``CERT_SLACK`` decides that position's bits
+    only), so the result is the intersection of the two positions' certified sets,
+    found in one pass: where one position is certified infeasible, the other's
+    boundary is not refined (:func:`clearance`).
+    """
+    depth_max = COARSE_BITS + SPLIT_BITS * levels
+    st_d, st_m = st_i[:, 0], st_i[:, 2]
+    st_i = st_i[:, 1]
+    mid = st_a[-1]
+    _terms(el, k, -PI, ew, l1, l2, r_min, r_max, mask0, mid)
+    st_d[0], st_i[0], st_m[0] = 0, 0, mask0
+    for j in range(6):  # -pi and pi are the same arm angle
+        st_a[0, j] = mid[j]
+        st_b[0, j] = mid[j]
+    top = 1
+    n = 0
+    any_bad = False
+    while top > 0:
+        if stop and any_bad and n > 0:
+            break
+        top -= 1
+        d, i, mask = st_d[top], st_i[top], st_m[top]
+        width = TWO_PI / float(np.int64(1) << d)
+        good = False
+        if d == depth_max:  # a leaf: the sign at its midpoint
+            v = _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
+            good = v >= 0.0
+            any_bad = any_bad or not good
+        else:
+            bound = lip * (0.5 * width)
+            bound2 = lip2 * (0.5 * width)
+            bad = False
+            if d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
+                # below the rounding of the evaluation: the reference's midpoint label
+                # (of each position whose bound is that small)
+                flat = 0
+                if bound <= CERT_SLACK:
+                    flat |= mask & ALL_TERMS
+                if bound2 <= CERT_SLACK:
+                    flat |= mask & (PAIR_TERMS - ALL_TERMS)
+                if flat:
+                    alpha = -PI + (i + 0.5) * width
+                    if flat & ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ALL_TERMS, mid)
+                        bad = v < 0.0
+                    if not bad and flat > ALL_TERMS:
+                        v = _terms(el, k, alpha, ew, l1, l2, r_min, r_max, flat & ~ALL_TERMS, mid)
+                        bad = v < 0.0
+                    mask &= ~flat
+            if not bad:
+                for j in range(6):
+                    if mask & (1 << j):
+                        b = bound if j < 3 else bound2
+                        mean = 0.5 * (st_a[top, j] + st_b[top, j])
+                        if mean - b > CERT_SLACK:
+                            mask &= ~(1 << j)
+                        elif mean + b < -CERT_SLACK:
+                            bad = True
+                            break
+            if bad:
+                any_bad = True
+                continue
+            if mask == 0:
+                good = True
+            else:
+                _terms(el, k, -PI + (i + 0.5) * width, ew, l1, l2, r_min, r_max, mask, mid)
+                # right child (mid, b) below, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1], st_m[top + 1] = d + 1, 2 * i, mask
+                for j in range(6):
+                    st_a[top + 1, j] = st_a[top, j]
+                    st_b[top + 1, j] = mid[j]
+                    st_a[top, j] = mid[j]
+                st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
+                top += 2
+                continue
+        if good:
+            shift = depth_max - d
+            cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
+    return cells, n, any_bad
+
+
+@_jit
+def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """Per-element certified clearance arcs and their intersection.
+
+    Parameters
+    ----------
+    geom : (d_bs, d_se, d_ew, d_wf), m
+    f : (4, 4) flange pose, base frame
+    segs : (K, 2, 3) obstacle segments, base frame, m
+    seg_radius : (K,) the elements' radii, m (capsules): element k's radii grow by it
+    r_min, r_max : cone radii with the required margin added, m
+    l_phi : Lipschitz constant of the indicator per unit of distance from the axis
+    levels : number of 32-way levels of the reference (its finest grid)
+    partner : (K, 2, 3) each element's predicted position, base frame, m, with the
+        same radius (``segs`` itself, or a row equal to the element's: none).
+        Element k then stands for the union of both positions: its arcs are the
+        intersection of the two positions' certified arcs (:func:`_refine`).
+
+    Returns
+    -------
+    status : 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``
+    elem : (N, 2) the element arcs' intervals, element k's in ``elem[off[k]:off[k+1]]``
+    off : (K + 1,) int64
+    clear : (M, 2) the intersection over the elements (full circle for K = 0)
+    n_clear : int
+    """
+    n_elem = segs.shape[0]
+    off = np.zeros(n_elem + 1, dtype=np.int64)
+    elem = np.empty((max(4 * n_elem, 4), 2))
+    clear = np.empty((8, 2))
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, elem[:0], off, clear[:0], 0
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, elem[:0], off, clear[:0], 0
+    n_clear = _set_full(clear)
+    if n_elem == 0:
+        return 0, elem[:0], off, clear[:n_clear], n_clear
+    fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
+    step = TWO_PI / fine
+    cells = np.empty((16, 2), dtype=np.int64)
+    scratch = np.empty((8, 2))
+    size = COARSE_BITS + SPLIT_BITS * levels + 3  # the stack, plus the scratch row
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    total = 0
+    for k in range(n_elem):
+        cells, n, _ = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], False,
+        )  # fmt: skip
+        elem = _grow(elem, total + n)
+        for j in range(n):
+            lo = cells[j, 0]
+            hi = cells[j, 1]
+            elem[total + j, 0] = max(-PI + lo * step, -PI)
+            elem[total + j, 1] = PI if float(hi) == fine else min(-PI + hi * step, PI)
+        scratch, m = intersect(clear, n_clear, elem[total:], n, scratch)
+        clear = _grow(clear, m)
+        n_clear = _copy(scratch, m, clear)
+        total += n
+        off[k + 1] = total
+    return 0, elem[:total], off, clear[:n_clear], n_clear
+
+
+@_jit
+def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """Per element whether its set of :func:`clearance` is empty and whether it is the
+    full circle, without the set: each element's :func:`_refine` stops as soon as it
+    has found a feasible and an infeasible cell.
+
+    Returns ``(status, flags)``: status as :func:`clearance`'s; ``flags`` (K,) int64,
+    1 empty, 2 full circle, 0 neither (``feasible``'s element flags).
+    """
+    n_elem = segs.shape[0]
+    flags = np.zeros(n_elem, dtype=np.int64)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, flags
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, flags
+    cells = np.empty((16, 2), dtype=np.int64)
+    size = COARSE_BITS + SPLIT_BITS * levels + 3
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    for k in range(n_elem):
+        cells, n, any_bad = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], True,
+        )  # fmt: skip
+        if n == 0:
+            flags[k] = 1
+        elif not any_bad:
+            flags[k] = 2
+    return 0, flags
+
+
+@_jit
+def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
+    """Certified {alpha : Phi_k >= 0 for every k} in finest-grid integer cells.
+
+    :func:`_refine` of all elements in one depth-first pass: a cell carries every
+    element's term mask and end-point values; each element takes at the cell the
+    decision its own :func:`_refine` would take (certified feasible: its bits are
+    dropped; certified infeasible or labelled infeasible below ``CERT_SLACK``: the
+    cell is infeasible), the cell is feasible when no element is left and split
+    otherwise, and a leaf is feasible iff every element left is at its midpoint.
+    So a leaf is feasible iff it is in every element's certified set: the result
+    is the intersection of the elements' sets (of :func:`clearance`), up to a
+    zero-width arc where one element's set ends exactly where another's begins
+    (a point the intersection of closed intervals keeps), found without refining
+    the boundaries of an element inside another element's certified infeasible
+    arcs. ``r_lo``, ``r_hi`` (K,) the elements' cone radii with the margin and their
+    radii added. Writes merged ``[lo, hi)`` cells to ``cells`` (n, 2) int64 and
+    returns ``(cells, n)``.
+    """
+    n_elem = masks.shape[0]
+    depth_max = COARSE_BITS + SPLIT_BITS * levels
+    size = depth_max + 3
+    st_d = np.empty(size, dtype=np.int64)
+    st_i = np.empty(size, dtype=np.int64)
+    st_m = np.empty((size, n_elem), dtype=np.int64)
+    st_a = np.empty((size, n_elem, 6))
+    st_b = np.empty((size, n_elem, 6))
+    mid = np.empty((n_elem, 6))
+    ca, sa = math.cos(-PI), math.sin(-PI)
+    for k in range(n_elem):
+        _cell_terms(el, k, masks[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+        st_m[0, k] = masks[k]
+        for j in range(6):  # -pi and pi are the same arm angle
+            st_a[0, k, j] = mid[k, j]
+            st_b[0, k, j] = mid[k, j]
+    st_d[0], st_i[0] = 0, 0
+    top = 1
+    n = 0
+    while top > 0:
+        top -= 1
+        d, i = st_d[top], st_i[top]
+        m = st_m[top]
+        width = TWO_PI / float(np.int64(1) << d)
+        alpha = -PI + (i + 0.5) * width
+        good = False
+        if d == depth_max:  # a leaf: the sign at its midpoint
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            v = math.inf
+            for k in range(n_elem):
+                if m[k]:
+                    w = _cell_terms(el, k, m[k], ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    v = w if w < v else v
+            good = v >= 0.0
+        else:
+            half = 0.5 * width
+            ref_level = d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0
+            have_cs = False
+            bad = False
+            active = 0
+            for k in range(n_elem):
+                mk = m[k]
+                if mk == 0:
+                    continue
+                bound = lips[k] * half
+                bound2 = lips[n_elem + k] * half
+                if ref_level:
+                    # below the rounding of the evaluation: the reference's midpoint
+                    # label (of each position whose bound is that small)
+                    flat = 0
+                    if bound <= CERT_SLACK:
+                        flat |= mk & ALL_TERMS
+                    if bound2 <= CERT_SLACK:
+                        flat |= mk & (PAIR_TERMS - ALL_TERMS)
+                    if flat:
+                        if not have_cs:
+                            ca, sa = math.cos(alpha), math.sin(alpha)
+                            have_cs = True
+                        if flat & ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if not bad and flat > ALL_TERMS:
+                            v = _cell_terms(el, k, flat & ~ALL_TERMS, ca, sa, ew, l1, l2,
+                                            r_lo[k], r_hi[k], mid[k])  # fmt: skip
+                            bad = v < 0.0
+                        if bad:
+                            break
+                        mk &= ~flat
+                for j in range(6):
+                    if mk & (1 << j):
+                        b = bound if j < 3 else bound2
+                        mean = 0.5 * (st_a[top, k, j] + st_b[top, k, j])
+                        if mean - b > CERT_SLACK:
+                            mk &= ~(1 << j)
+                        elif mean + b < -CERT_SLACK:
+                            bad = True
+                            break
+                if bad:
+                    break
+                m[k] = mk
+                if mk:
+                    active += 1
+            if bad:
+                continue
+            if active == 0:
+                good = True
+            else:
+                if not have_cs:
+                    ca, sa = math.cos(alpha), math.sin(alpha)
+                # right child (mid, b) stays in this row, left child (a, mid) on top
+                st_d[top + 1], st_i[top + 1] = d + 1, 2 * i
+                st_d[top], st_i[top] = d + 1, 2 * i + 1
+                for k in range(n_elem):
+                    mk = m[k]
+                    st_m[top + 1, k] = mk
+                    if mk == 0:
+                        continue
+                    _cell_terms(el, k, mk, ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
+                    for j in range(6):
+                        st_a[top + 1, k, j] = st_a[top, k, j]
+                        st_b[top + 1, k, j] = mid[k, j]
+                        st_a[top, k, j] = mid[k, j]
+                top += 2
+                continue
+        if good:
+            shift = depth_max - d
+            cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
+    return cells, n
+
+
+@_jit
+def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
+    """The intersection of :func:`clearance`'s element arcs, without the element arcs.
+
+    The same arguments as :func:`clearance` (``partner``: ``segs`` for none); one
+    branch and bound over all elements (:func:`_refine_all`). Returns
+    ``(status, clear, n_clear)``: status 0, ``UNREACHABLE`` or ``BAD_OBSTACLE``, the
+    intervals (n_clear, 2) (the full circle for K = 0).
+    """
+    n_elem = segs.shape[0]
+    clear = np.empty((8, 2))
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, clear[:0], 0
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, clear[:0], 0
+    if n_elem == 0:
+        n_clear = _set_full(clear)
+        return 0, clear[:n_clear], n_clear
+    r_lo = np.empty(n_elem)
+    r_hi = np.empty(n_elem)
+    for k in range(n_elem):
+        r_lo[k] = r_min + seg_radius[k]
+        r_hi[k] = r_max + seg_radius[k]
+    cells = np.empty((16, 2), dtype=np.int64)
+    cells, n = _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells)
+    fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
+    step = TWO_PI / fine
+    clear = _grow(clear, n)
+    for j in range(n):
+        clear[j, 0] = max(-PI + cells[j, 0] * step, -PI)
+        clear[j, 1] = PI if float(cells[j, 1]) == fine else min(-PI + cells[j, 1] * step, PI)
+    return 0, clear[:n], n
