@@ -144,7 +144,7 @@ def _without_numba(fn):
     """``fn`` run with every kernel module reported missing (the numpy fallback)."""
     import elbowroom._kernels as kernels
 
-    names = ("fastik", "fastgeom_numba", "fastarcs", "fastdp")
+    names = ("fastik", "fastgeom_numba", "fastarcs", "fastdp", "fastinputs")
 
     def call(*args):
         saved = {n: kernels._LOADED.get(n) for n in names}

@@ -98,11 +98,11 @@ class InputReader:
         from .._kernels import load
 
         self._kernel = load("fastinputs")
-        self._pose_ok = None
         if self._kernel is not None:
             one = np.zeros((1, 2, 3))
             self._kernel.in_range(one, 1.0, True, np.empty(1, dtype=bool))  # (warm up)
-            self._pose_ok = load("fastik").pose_ok
+        fastik = load("fastik")
+        self._pose_ok = None if fastik is None else fastik.pose_ok
 
     def reset(self) -> None:
         """Forget the obstacle memory and the clock."""

@@ -502,21 +502,20 @@ class ExactSetsKernel:
     method's look-ahead). Returns :class:`ExactSets` or None (see :func:`exact_sets`).
     """
 
-    __slots__ = ("_fa", "_geometry", "_hi", "_l_phi", "_levels", "_lo", "_robot", "_safety",
-                 "_tol", "config", "margin")  # fmt: skip
+    __slots__ = ("_geometry", "_hi", "_l_phi", "_levels", "_lo", "_robot", "_safety", "_tol",
+                 "config", "margin")  # fmt: skip
 
     def __init__(self, robot, config: int, safety, margin: float, tol: float) -> None:
         self._robot, self.config, self._safety, self.margin, self._tol = (
             robot, config, safety, margin, tol
         )  # fmt: skip
-        self._fa = _kernels("auto")
         self._levels = _levels(tol)
         self._geometry = robot.geometry
         self._lo, self._hi = _limits(robot, margin)
         self._l_phi = _l_phi(robot, safety)
 
     def __call__(self, flange, segs, radius, partner, lead, max_range, required, alpha, speeds):
-        fa = self._fa
+        fa = _kernels("auto")  # (looked up per call, as every "auto": a process may switch)
         if fa is None or not _WARM or self._levels > _MAX_FAST_LEVELS:
             return None  # (_WARM: the process's first feasible_set warms the lazy kernels)
         k = segs.shape[0]
