@@ -614,3 +614,27 @@ def test_measure_of_few_arcs_is_numpys_sum():
             ends = np.sort(rng.uniform(-math.pi, math.pi, 2 * n)).reshape(n, 2)
             s = ArcSet._from_canonical(ends)
             assert s.measure == float(np.sum(ends[:, 1] - ends[:, 0]))
+
+
+@needs_numba
+def test_singular_band_is_the_arcset_expression():
+    # fastarcs.singular_band against the exact method's ArcSet expression (joint 2's and
+    # joint 6's limit arcs intersected, the closure of the complement), bit for bit, on
+    # random poses, configurations and limits tightened away from q2 = q6 = 0.
+    from elbowroom.control.exact import _singularity_guarded
+
+    rng = np.random.default_rng(20261225)
+    kinds = set()
+    for case in range(300):
+        q = rng.uniform(ROBOT.lower * 0.95, ROBOT.upper * 0.95)
+        config = int(rng.integers(0, 8))
+        robot = _singularity_guarded(ROBOT, config, float(rng.choice([0.0, 0.1, 0.5])))
+        pose = ROBOT.fk(q)
+        lim = F.joint_limit_arcs_by_joint(robot, pose, config, 0.0)
+        want = lim[1].intersect(lim[5]).complement()
+        lo, hi = F._limits(robot, 0.0)
+        status, iv, n = FA.singular_band(robot.geometry, np.ascontiguousarray(pose), config, lo, hi)
+        assert status != K.IKStatus.UNREACHABLE
+        np.testing.assert_array_equal(iv[:n], want.intervals, err_msg=f"case {case}")
+        kinds.add("empty" if want.is_empty else "full" if want.is_full else "partial")
+    assert kinds == {"empty", "full", "partial"}

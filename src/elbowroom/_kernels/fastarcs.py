@@ -110,6 +110,7 @@ from .fastarcs_joints import (  # noqa: F401
     joint_cut,
     rate_bound,
     rate_bound1,
+    singular_band,
     sinusoids,
 )
 from .fastarcs_refine import (  # noqa: F401

@@ -14,7 +14,18 @@ import numpy as np
 
 from ..kinematics._ik_core import ELBOW_SINGULAR, UNREACHABLE
 from ._jit import make_jit
-from .fastarcs_sets import FILES, JCAP, _angle_band, _copy, _cos_band, _grow, _set_full, intersect
+from .fastarcs_sets import (
+    FILES,
+    JCAP,
+    PI,
+    _angle_band,
+    _copy,
+    _cos_band,
+    _grow,
+    _set_full,
+    intersect,
+    merge,
+)
 from .fastik import fk_core, ik_into
 
 # The constants are the reference modules' own (one definition each); numba freezes
@@ -310,3 +321,36 @@ def rate_bound1(geom, f, config, alpha, max_speed):
     g2 = -1.0 if config & 1 else 1.0
     g6 = -1.0 if config & 4 else 1.0
     return status, _rate_bound_at(sh, wr, g2, g6, alpha, max_speed, _constant(sh, wr))
+
+
+@_jit
+def singular_band(geom, f, config, lo, hi):
+    """The exact method's blocked arm angles of its escape (``ExactMethod._escape_way``):
+    the closure of the complement of the intersection of joint 2's and joint 6's limit
+    arcs (``ArcSet.complement`` of ``ArcSet.intersect``, the same operations: the gaps
+    between the sorted pieces that have a positive width, merged). ``lo``, ``hi`` (7,)
+    the limits, rad. Returns ``(status, out, n)``: the IK status at alpha = 0
+    (``UNREACHABLE``: nothing meaningful) and the intervals ``out[:n]``."""
+    per_joint = np.empty((7, JCAP, 2))
+    counts = np.zeros(7, dtype=np.int64)
+    joints = np.empty((JCAP, 2))
+    status, _ = joint_arcs(geom, f, config, lo, hi, per_joint, counts, joints)
+    out = np.empty((JCAP + 1, 2))
+    if status == UNREACHABLE:
+        return status, out, 0
+    both = np.empty((JCAP, 2))
+    both, n = intersect(per_joint[1], counts[1], per_joint[5], counts[5], both)
+    if n == 0:
+        return status, out, _set_full(out)
+    out = np.empty((n + 1, 2))
+    m = 0
+    start = -PI
+    for k in range(n + 1):
+        end = both[k, 0] if k < n else PI
+        if end > start:  # zero-width gaps are touching pieces or a piece at -pi/pi
+            out[m, 0] = start
+            out[m, 1] = end
+            m += 1
+        if k < n:
+            start = both[k, 1]
+    return status, out, merge(out, m)

@@ -48,6 +48,7 @@ from ..safety.feasible import (
     _NO_SPEEDS,
     ExactSetsKernel,
     _exact_target,
+    _limits,
     alpha_rate_bound,
     best_margin_angle,
     clearance_within_joint_limits,
@@ -590,8 +591,7 @@ class ExactMethod(ArmAngleMethod):
         band's edge. Returns (offset, start, lower, upper): the signed distance to
         the entry angle, the entry, and bounds on the command (+-inf: none).
         """
-        lim = joint_limit_arcs_by_joint(self._guarded, pose, self.config, 0.0)
-        blocked = lim[1].intersect(lim[5]).complement()
+        blocked = _singular_band(self._guarded, pose, self.config)
         if blocked.is_empty or blocked.contains(alpha_prev):
             return offset, start, -math.inf, math.inf
 
@@ -698,6 +698,22 @@ class ExactMethod(ArmAngleMethod):
         if cand[j] and here[j] <= 0.5 * (alphas[1] - alphas[0]):
             return None
         return float(alphas[i])
+
+
+def _singular_band(robot, pose, config) -> ArcSet:
+    """Where q2 or q6 leaves its limits (the closure of the complement of both joints'
+    limit arcs at ``pose``), compiled where it can be (``fastarcs.singular_band``: the
+    same operations as the ArcSet expression here, one call)."""
+    from .._kernels import load
+
+    fa = load("fastarcs")
+    if fa is not None:
+        flange = np.ascontiguousarray(robot._flange(pose), dtype=np.float64)
+        status, iv, n = fa.singular_band(robot.geometry, flange, config, *_limits(robot, 0.0))
+        if status != _k.IKStatus.UNREACHABLE:
+            return ArcSet._from_canonical(iv[:n].copy())
+    lim = joint_limit_arcs_by_joint(robot, pose, config, 0.0)  # (raises where unreachable)
+    return lim[1].intersect(lim[5]).complement()
 
 
 def _grid_ik(geom, flanges, alphas, config):

@@ -281,6 +281,10 @@ class FilterState(NamedTuple):
 
 
 def _pair(value: object, name: str) -> tuple[float, float]:
+    if type(value) is tuple and len(value) == 2:  # two finite floats: as they are
+        a, b = value
+        if type(a) is float and type(b) is float and a - a == 0.0 and b - b == 0.0:
+            return a, b
     arr = as_float_array(value, name, (2,))
     if arr.ndim != 1:
         raise InputError(f"{name}: expected shape (2,) = (n-1, n-2), got {arr.shape}")
