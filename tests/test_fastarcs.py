@@ -471,3 +471,170 @@ def test_union_kernel_degenerate_inputs():
     far[:3, 3] = [5.0, 0.0, 0.3]
     args = (ROBOT.geometry, far, *_kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), segs)[2:])
     assert FA.union_clearance(*args)[0] == K.IKStatus.UNREACHABLE
+
+
+#: Random cases of the exact step's fused call (fastarcs.exact_sets).
+N_STEP_CASES = 300
+
+
+def _same_set(a: ArcSet, b: ArcSet, what: str) -> None:
+    np.testing.assert_array_equal(a.intervals, b.intervals, err_msg=what)
+
+
+@needs_numba
+def test_exact_sets_are_the_separate_calls():
+    # The exact step's one call (safety.feasible.exact_sets -> fastarcs.exact_sets) is,
+    # bit for bit, feasible_set's arcs, clearance_within_joint_limits' cut (only where
+    # the step takes it) and alpha_rate_bound's bounds (own speeds and scaled
+    # accelerations), on the random kinds of _random_case with capsule radii and
+    # predicted positions; the lazy diagnostics are feasible_set's.
+    rng = np.random.default_rng(20261218)
+    accel = Robot(ROBOT.name, ROBOT.d_bs, ROBOT.d_se, ROBOT.d_ew, ROBOT.d_wf, ROBOT.lower,
+                  ROBOT.upper, np.minimum(ROBOT.max_acceleration / 10.0, 10.0))  # fmt: skip
+    speeds = np.ascontiguousarray([ROBOT.max_speed, accel.max_speed], dtype=np.float64)
+    F.feasible_set(ROBOT, ROBOT.fk(np.full(7, 0.3)), np.zeros((1, 2, 3)), SAFETY)  # (warm)
+    seen = {"cut": 0, "empty": 0, "pairs": 0}
+    for case in range(N_STEP_CASES):
+        pose, obst, config, tol, required, margin = _random_case(rng)
+        segs = np.ascontiguousarray(F._fast_obstacles(FA, obst))
+        k = len(segs)
+        radius = rng.uniform(0.0, 0.05, k) if case % 3 == 1 else None
+        predicted = None
+        if case % 2 and k:
+            predicted = segs + rng.normal(size=(k, 1, 3)) * 0.1
+            seen["pairs"] += 1
+        alpha = float(rng.uniform(-math.pi, math.pi))
+        flange = np.ascontiguousarray(ROBOT._flange(pose))
+        got = F.exact_sets(ROBOT, flange, config, SAFETY, segs, margin, required, tol, radius,
+                           predicted, alpha, speeds)  # fmt: skip
+        ref = F.feasible_set(ROBOT, pose, segs, SAFETY, config, margin, required, tol,
+                             radius=radius, predicted=predicted, backend="numba")  # fmt: skip
+        assert got is not None, case
+        _same_set(got.arcs, ref.arcs, f"arcs {case}")
+        _same_set(got.clearance, ref.clearance, f"clearance {case}")
+        _same_set(got.joint_limits, ref.joint_limits, f"joint limits {case}")
+        takes_cut = ref.arcs.is_empty and ref.joint_limits.is_empty and not ref.clearance.is_empty
+        assert (got.cut is not None) == takes_cut, case
+        if takes_cut:
+            seen["cut"] += 1
+            cut = F.clearance_within_joint_limits(ROBOT, pose, config, margin, ref.clearance)
+            _same_set(got.cut, cut, f"cut {case}")
+        assert got.bounds == [
+            F.alpha_rate_bound(ROBOT, pose, alpha, config),
+            F.alpha_rate_bound(accel, pose, alpha, config),
+        ], case
+        if ref.arcs.is_empty:
+            seen["empty"] += 1
+            assert got.offending == ref.offending, case
+            assert got.result.reason == ref.reason, case
+    assert seen["cut"] > 5 and seen["empty"] > 20 and seen["pairs"] > 100
+
+
+@needs_numba
+def test_exact_sets_hand_back_what_they_cannot_compute():
+    # None (the caller runs feasible_set, which raises or computes its way): an
+    # unreachable pose, a non-finite prediction, a resolution finer than the compiled
+    # one; no speeds: no bounds.
+    pose = ROBOT.fk(np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]))
+    segs = np.full((1, 2, 3), 0.5)
+    F.feasible_set(ROBOT, pose, segs, SAFETY)  # (warm)
+    args = (ROBOT, np.ascontiguousarray(pose), 2, SAFETY, segs, 0.0, 0.0, 1e-4)
+    assert F.exact_sets(*args).bounds == []
+    bad = segs.copy()
+    bad[0, 0, 0] = math.nan
+    assert F.exact_sets(*args, None, bad) is None
+    with pytest.raises(InputError, match="predicted: expected finite"):
+        F.feasible_set(ROBOT, pose, segs, SAFETY, predicted=bad)
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0.0, 0.3]
+    assert F.exact_sets(ROBOT, far, 2, SAFETY, segs, 0.0, 0.0, 1e-4) is None
+    assert F.exact_sets(ROBOT, args[1], 2, SAFETY, segs, 0.0, 0.0, 1e-30) is None
+
+
+@needs_numba
+def test_extrapolate_is_the_exact_methods_numpy_look_ahead():
+    # fastarcs.extrapolate against ExactMethod._ahead's numpy expression, bit for bit,
+    # with rows that leave the range (or become NaN) kept at the current position; and
+    # exact_sets with the previous frame equals exact_sets with those positions.
+    from elbowroom.control.exact import ExactMethod
+
+    rng = np.random.default_rng(20261220)
+    method = ExactMethod.__new__(ExactMethod)
+    method.lookahead, method.dt, method.max_range = 0.2, 0.01, 1.5
+    lead = method.lookahead / method.dt
+    pose = ROBOT.fk(np.array([0.2, 0.7, 0.1, -1.3, 0.2, 0.5, 0.0]))
+    flange = np.ascontiguousarray(pose)
+    F.feasible_set(ROBOT, pose, np.zeros((1, 2, 3)), SAFETY)  # (warm)
+    kernel = F.ExactSetsKernel(ROBOT, 2, SAFETY, 0.0, 1e-4)
+    replaced = 0
+    for case in range(200):
+        k = int(rng.integers(0, 9))
+        segs = rng.uniform(-1.0, 1.0, size=(k, 2, 3))
+        prev = segs + rng.normal(size=(k, 2, 3)) * rng.choice([1e-4, 1e-3, 0.01])
+        if k and case % 5 == 0:
+            prev[0, 0, 0] = math.inf  # -inf ahead: the element is kept at segs
+        want = method._ahead(segs, prev)
+        got = FA.extrapolate(segs, prev, lead, method.max_range)
+        np.testing.assert_array_equal(got, want, err_msg=f"case {case}")
+        replaced += int(np.count_nonzero(np.all(got == segs, axis=(1, 2)))) if k else 0
+        a = kernel(flange, segs, None, prev, lead, method.max_range, 0.0, 0.0, F._NO_SPEEDS)
+        b = kernel(flange, segs, None, want, 0.0, 0.0, 0.0, 0.0, F._NO_SPEEDS)
+        _same_set(a.arcs, b.arcs, f"arcs {case}")
+        _same_set(a.clearance, b.clearance, f"clearance {case}")
+        if a.arcs.is_empty:
+            assert a.offending == b.offending
+    assert replaced > 20
+
+
+def test_small_merge_equals_numpy(monkeypatch):
+    # arcs._merge's plain-float path (up to _SMALL_MERGE intervals) against its numpy
+    # path, bit for bit: overlapping, nested, touching, repeated and single-point
+    # intervals in random order.
+    rng = np.random.default_rng(20261223)
+    cases = []
+    for _ in range(300):
+        n = int(rng.integers(2, A._SMALL_MERGE + 1))
+        lo = rng.choice(np.round(rng.uniform(-math.pi, math.pi, 6), 2), size=n)
+        width = rng.choice([0.0, 0.01, 0.3, 1.0], size=n)
+        iv = np.stack([lo, np.minimum(lo + width, math.pi)], axis=-1)
+        cases.append(iv)
+    small = [A._merge(iv) for iv in cases]
+    monkeypatch.setattr(A, "_SMALL_MERGE", 0)
+    for iv, got in zip(cases, small, strict=True):
+        want = A._merge(iv)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+
+
+def test_measure_of_few_arcs_is_numpys_sum():
+    # ArcSet.measure sums fewer than 8 pieces in plain floats: numpy's own order there.
+    rng = np.random.default_rng(20261224)
+    for n in range(1, 12):
+        for _ in range(50):
+            ends = np.sort(rng.uniform(-math.pi, math.pi, 2 * n)).reshape(n, 2)
+            s = ArcSet._from_canonical(ends)
+            assert s.measure == float(np.sum(ends[:, 1] - ends[:, 0]))
+
+
+@needs_numba
+def test_singular_band_is_the_arcset_expression():
+    # fastarcs.singular_band against the exact method's ArcSet expression (joint 2's and
+    # joint 6's limit arcs intersected, the closure of the complement), bit for bit, on
+    # random poses, configurations and limits tightened away from q2 = q6 = 0.
+    from elbowroom.control.exact import _singularity_guarded
+
+    rng = np.random.default_rng(20261225)
+    kinds = set()
+    for case in range(300):
+        q = rng.uniform(ROBOT.lower * 0.95, ROBOT.upper * 0.95)
+        config = int(rng.integers(0, 8))
+        robot = _singularity_guarded(ROBOT, config, float(rng.choice([0.0, 0.1, 0.5])))
+        pose = ROBOT.fk(q)
+        lim = F.joint_limit_arcs_by_joint(robot, pose, config, 0.0)
+        want = lim[1].intersect(lim[5]).complement()
+        lo, hi = F._limits(robot, 0.0)
+        status, iv, n = FA.singular_band(robot.geometry, np.ascontiguousarray(pose), config, lo, hi)
+        assert status != K.IKStatus.UNREACHABLE
+        np.testing.assert_array_equal(iv[:n], want.intervals, err_msg=f"case {case}")
+        kinds.add("empty" if want.is_empty else "full" if want.is_full else "partial")
+    assert kinds == {"empty", "full", "partial"}

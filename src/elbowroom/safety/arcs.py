@@ -48,6 +48,13 @@ def wrap_angle(angle):
     return float(w) if w.ndim == 0 else w
 
 
+def _finite(value, name: str) -> float:
+    """:func:`~elbowroom._checks.finite_scalar`, a finite float unchanged without the call."""
+    if type(value) is float and value - value == 0.0:
+        return value
+    return finite_scalar(value, name)
+
+
 def _wrap(a: float) -> float:
     """:func:`wrap_angle` of one float (Python's ``%`` is numpy's ``remainder``)."""
     if -_PI < a <= _PI:
@@ -105,7 +112,7 @@ class ArcSet:
     -3.0
     """
 
-    __slots__ = ("_iv", "_pieces")
+    __slots__ = ("_comp", "_iv", "_pieces")
 
     #: Above this many pairs :meth:`intersect` uses numpy; below, plain floats.
     _SMALL = 64
@@ -197,7 +204,13 @@ class ArcSet:
     @property
     def measure(self) -> float:
         """Total angular width, rad, in [0, 2 pi]."""
-        return float(np.sum(self._iv[:, 1] - self._iv[:, 0]))
+        iv = self._iv
+        if iv.shape[0] < 8:  # numpy sums fewer than 8 terms one after the other: the same
+            total = 0.0
+            for lo, hi in self._list():
+                total += hi - lo
+            return total
+        return float(np.sum(iv[:, 1] - iv[:, 0]))
 
     @property
     def _wraps(self) -> bool:
@@ -277,7 +290,16 @@ class ArcSet:
         ``start`` is in [-pi, pi); an arc through pi has ``end > pi``; the full
         circle is ``(-pi, pi)``.
         """
-        alpha = finite_scalar(alpha, "alpha")
+        alpha = _finite(alpha, "alpha")
+        memo = getattr(self, "_comp", None)  # the last query (the set is immutable)
+        if memo is not None and memo[0] == alpha:
+            return memo[1]
+        comp = self._component(alpha)
+        self._comp = (alpha, comp)
+        return comp
+
+    def _component(self, alpha: float):
+        """:meth:`component` of a finite float."""
         if not self.contains(alpha):
             return None
         if self.is_full:
@@ -296,7 +318,7 @@ class ArcSet:
 
         Ties go to the smaller end point of the stored intervals.
         """
-        alpha = finite_scalar(alpha, "alpha")
+        alpha = _finite(alpha, "alpha")
         if self.is_empty:
             return None
         if self._contains1(alpha):
@@ -316,7 +338,7 @@ class ArcSet:
         point closer to ``target`` on the circle (ties: the arc's start), in
         (-pi, pi]; None if ``start`` is not a member.
         """
-        target = finite_scalar(target, "target")
+        target = _finite(target, "target")
         comp = self.component(start)
         if comp is None:
             return None
@@ -384,10 +406,28 @@ def _start(piece: tuple[float, float]) -> float:
     return piece[0]
 
 
+#: Up to this many intervals :func:`_merge` runs in plain floats (numpy's per-call
+#: overhead, ~15 us for its six calls, is most of the work for the few arcs of a step).
+_SMALL_MERGE = 16
+
+
 def _merge(iv: np.ndarray) -> np.ndarray:
     """Sort and merge overlapping or touching intervals (n, 2)."""
-    if iv.shape[0] <= 1:
+    n = iv.shape[0]
+    if n <= 1:
         return iv.copy()
+    if n <= _SMALL_MERGE:
+        # The same in plain floats: a stable sort by start, then a new group wherever an
+        # interval begins after every earlier one ended (the running maximum of the ends
+        # is the current group's), each group's end its largest (as _intersect_small).
+        merged: list[list[float]] = []
+        for lo, hi in sorted(iv.tolist(), key=_start):
+            if merged and not lo > merged[-1][1]:
+                if hi > merged[-1][1]:
+                    merged[-1][1] = hi
+            else:
+                merged.append([lo, hi])
+        return np.array(merged, dtype=float)
     iv = iv[np.argsort(iv[:, 0], kind="stable")]
     # A new group starts where an interval begins after every earlier one ended.
     run_max = np.maximum.accumulate(iv[:, 1])
