@@ -215,17 +215,17 @@ def test_choices_and_ranges():
     _raises(
         _base(robot={"preset": "iiwa7", "lengths": [0.3, 0.0, 0.4, 0.1]}),
         "robot.lengths",
-        "must be > 0 m, got 0.0 at index 1",
+        r"index 1 \(d_se\): must be a positive finite length in m, got 0.0",
     )
     _raises(
         _base(robot={"preset": "iiwa7", "lower": [3.0] * 7}),
         "robot.lower",
-        "joint 1: lower limit 3.0 must be below",
+        r"lower limit of joint 1 \(3\) must be below its upper limit",
     )
     _raises(
         _base(robot={"preset": "iiwa7", "max_speed": [0.0] * 7}),
         "robot.max_speed",
-        "joint 1: must be > 0",
+        "speed limit of joint 1 must be > 0",
     )
     arm = {"base": [0, 0, 0.5]}
     _raises(

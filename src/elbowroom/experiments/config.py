@@ -79,7 +79,8 @@ Units are SI throughout (m, rad, s, rad/s), positions in the robot's base frame
 
 Plausibility bounds (each refusal names the field): ``filter.dt`` in
 [:data:`MIN_DT`, :data:`MAX_DT`] s and ``pole * dt`` >= ``filter.MIN_M``; robot
-lengths <= ``robot.MAX_LINK_LENGTH`` (10 m), joint speeds in [1e-3, 100] rad/s;
+lengths and joint limits as :class:`~elbowroom.Robot` checks them (lengths <= 10 m, joint
+speeds in [1e-3, 100] rad/s);
 ``avoider.preferred`` in [-pi, pi] rad; ``task.rides`` and human-arm ``*_turns`` at
 most one turn per :data:`MIN_SAMPLES_PER_TURN` samples; human-arm lengths <=
 :data:`MAX_ARM_LENGTH` m and angles within +-:data:`MAX_ARM_ANGLE` rad; coordinates
@@ -104,7 +105,7 @@ from ..control.avoider import Avoider
 from ..control.filter import MIN_M
 from ..errors import ConfigError
 from ..kinematics.closed_form import ELBOW_UP
-from ..kinematics.robot import MAX_JOINT_SPEED, MAX_LINK_LENGTH, MIN_JOINT_SPEED, Robot
+from ..kinematics.robot import Robot
 from ..safety.volume import SafetyVolume
 from .scenarios import (
     PAPER_DT,
@@ -274,7 +275,13 @@ def _unit(value, field: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- sections
-def _robot(d) -> tuple[str, np.ndarray, dict]:
+#: Robot's length fields, in the order of ``robot.lengths``.
+_LENGTH_FIELDS = ("d_bs", "d_se", "d_ew", "d_wf")
+
+
+def _robot(d) -> Robot:
+    """The ``[robot]`` table as a :class:`Robot`; its checks are the Robot's own, with the
+    fields named as in the file (``robot.lower``, ``robot.lengths`` and its index)."""
     d = _table(d, "robot", _ROBOT)
     preset = d.get("preset")
     if preset is not None:
@@ -290,47 +297,23 @@ def _robot(d) -> tuple[str, np.ndarray, dict]:
     lengths = (
         _array(d["lengths"], "robot.lengths", (4,)) if "lengths" in d else np.array(base.geometry)
     )
-    for k, x in enumerate(lengths):
-        if not x > 0.0:
-            raise ConfigError("robot.lengths", f"lengths must be > 0 m, got {x} at index {k}")
-        if x > MAX_LINK_LENGTH:
-            raise ConfigError(
-                "robot.lengths",
-                f"lengths must be at most {MAX_LINK_LENGTH:g} m (robot.MAX_LINK_LENGTH),"
-                f" got {x:.6g} at index {k}",
-            )
-    limits = {}
-    for key in ("lower", "upper", "max_speed"):
-        limits[key] = (
-            _array(d[key], f"robot.{key}", (7,)) if key in d else np.array(getattr(base, key))
-        )
-    bad = np.nonzero(limits["lower"] >= limits["upper"])[0]
-    if bad.size:
-        j = int(bad[0])
-        raise ConfigError(
-            "robot.lower",
-            f"joint {j + 1}: lower limit {limits['lower'][j]} must"
-            f" be below the upper limit {limits['upper'][j]}",
-        )
-    speed = limits["max_speed"]
-    bad = np.nonzero(speed <= 0.0)[0]
-    if bad.size:
-        j = int(bad[0])
-        raise ConfigError("robot.max_speed", f"joint {j + 1}: must be > 0 rad/s, got {speed[j]}")
-    bad = np.nonzero((speed < MIN_JOINT_SPEED) | (speed > MAX_JOINT_SPEED))[0]
-    if bad.size:
-        j = int(bad[0])
-        raise ConfigError(
-            "robot.max_speed",
-            f"joint {j + 1}: must be in [{MIN_JOINT_SPEED:g}, {MAX_JOINT_SPEED:g}] rad/s,"
-            f" got {speed[j]:.6g}",
-        )
+    limits = {
+        key: _array(d[key], f"robot.{key}", (7,)) if key in d else np.array(getattr(base, key))
+        for key in ("lower", "upper", "max_speed")
+    }
     name = (
         _string(d["name"], "robot.name")
         if "name" in d
         else (base.name if base is not None else "custom SRS arm")
     )
-    return name, lengths, limits
+    try:
+        return Robot(name, *lengths.tolist(), limits["lower"], limits["upper"], limits["max_speed"])
+    except ConfigError as exc:
+        message = str(exc).split(": ", 1)[1]
+        if exc.field in _LENGTH_FIELDS:
+            k = _LENGTH_FIELDS.index(exc.field)
+            raise ConfigError("robot.lengths", f"index {k} ({exc.field}): {message}") from None
+        raise ConfigError(f"robot.{exc.field}", message) from None
 
 
 def _task(d) -> np.ndarray:
@@ -564,7 +547,7 @@ def scenario_from_dict(d: dict, *, default_name: str = "custom", base_dir=None) 
     d = _table(d, "", _TOP, ("task",))
     name = _string(d.get("name", default_name), "name")
     description = _string(d.get("description", ""), "description")
-    robot_name, lengths, limits = _robot(d.get("robot", {"preset": "iiwa7"}))
+    robot = _robot(d.get("robot", {"preset": "iiwa7"}))
     poses = _task(d["task"])
     f = _table(d.get("filter", {}), "filter", {"pole", "dt"})
     pole = _number(f.get("pole", PAPER_POLE), "filter.pole", low=0.0, low_open=True)
@@ -598,10 +581,7 @@ def scenario_from_dict(d: dict, *, default_name: str = "custom", base_dir=None) 
         from ..ssm.parameters import SSMParameters
 
         ssm = SSMParameters.from_dict(d["ssm"])
-    # Everything is valid: build the objects.
-    robot = Robot(
-        robot_name, *lengths.tolist(), limits["lower"], limits["upper"], limits["max_speed"]
-    )
+    # Everything is valid: build the scenario.
     return Scenario(
         name=name,
         robot=robot,
