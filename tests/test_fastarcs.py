@@ -638,3 +638,82 @@ def test_singular_band_is_the_arcset_expression():
         np.testing.assert_array_equal(iv[:n], want.intervals, err_msg=f"case {case}")
         kinds.add("empty" if want.is_empty else "full" if want.is_full else "partial")
     assert kinds == {"empty", "full", "partial"}
+
+
+# =========================================================================== the offender
+
+
+#: Cases of the offender's argmin against the full best margins.
+N_WEAKEST_CASES = 200
+
+
+@needs_numba
+def test_spread_is_a_permutation():
+    for n in (1, 2, 3, 7, 8, 100, 128, 129):
+        order = FA._spread(n)
+        assert sorted(order.tolist()) == list(range(n)), n
+    assert FA._spread(8).tolist() == [0, 4, 2, 6, 1, 5, 3, 7]
+
+
+@needs_numba
+def test_weakest_is_the_argmin_of_the_best_margins():
+    # fastarcs.weakest against np.argmin over best_margins' values of the candidates
+    # (which tests/test_fastarcs.py and test_fastgeom.py check against numpy): the same
+    # element, ties included (duplicated elements: the first wins), with and without
+    # predicted positions and radii, candidate lists in any order.
+    rng = np.random.default_rng(151)
+    ties = 0
+    for case in range(N_WEAKEST_CASES):
+        q = rng.uniform(ROBOT.lower * 0.95, ROBOT.upper * 0.95)
+        flange = ROBOT._flange(ROBOT.fk(q))
+        kp = ROBOT.key_points(q)
+        n = int(rng.integers(1, 40))
+        p0 = kp[int(rng.integers(0, 3))] + rng.normal(size=(n, 3)) * rng.choice([0.05, 0.3, 1.0])
+        segs = np.ascontiguousarray(np.stack([p0, p0 + rng.normal(size=(n, 3)) * 0.2], axis=1))
+        rad = np.zeros(n) if case % 3 else rng.uniform(0.0, 0.1, n)
+        partner = segs.copy()
+        if case % 2:
+            moved = rng.random(n) < 0.5
+            partner[moved] += rng.normal(size=(int(moved.sum()), 1, 3)) * 0.1
+        if case % 4 == 0 and n > 2:  # exact ties: half the elements are the first one
+            segs[n // 2 :], partner[n // 2 :], rad[n // 2 :] = segs[0], partner[0], rad[0]
+        n_report = int(rng.choice([128, 100, 7, 1]))
+        ok, best, _ = FA.best_margins(ROBOT.geometry, flange, segs, rad, partner, SAFETY.r_min,
+                                      SAFETY.r_max, n_report)  # fmt: skip
+        assert ok
+        cand = np.flatnonzero(rng.random(n) < 0.7)
+        if cand.size == 0:
+            cand = np.arange(n)
+        if case % 5 == 0:
+            cand = rng.permutation(cand)
+        want = int(cand[np.argmin(best[cand])])
+        ties += int(np.count_nonzero(best[cand] == best[want]) > 1)
+        got_ok, got = FA.weakest(ROBOT.geometry, flange, segs, rad, partner, SAFETY.r_min,
+                                 SAFETY.r_max, n_report, cand.astype(np.int64))  # fmt: skip
+        assert got_ok and got == want, case
+    assert ties > 10  # the tie branch ran
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.3]  # out of reach
+    one = np.zeros((1, 2, 3))
+    ok, _ = FA.weakest(ROBOT.geometry, far, one, np.zeros(1), one, 0.1, 0.2, 128,
+                       np.zeros(1, dtype=np.int64))  # fmt: skip
+    assert not ok
+
+
+def test_offending_without_kernels_is_the_same(monkeypatch):
+    # FeasibleResult.offending on the compiled path (fastarcs.weakest) and on numpy.
+    rng = np.random.default_rng(152)
+    seen = set()
+    for _ in range(30):
+        q = rng.uniform(ROBOT.lower * 0.95, ROBOT.upper * 0.95)
+        pose = ROBOT.fk(q)
+        kp = ROBOT.key_points(q)
+        n = int(rng.integers(2, 12))
+        p0 = kp[1] + rng.normal(size=(n, 3)) * 0.15
+        segs = np.stack([p0, p0 + rng.normal(size=(n, 3)) * 0.2], axis=1)
+        cfg = int(ROBOT.config(q))
+        got = F.feasible_set(ROBOT, pose, segs, SAFETY, cfg, 0.0, 0.05, backend="auto")
+        ref = F.feasible_set(ROBOT, pose, segs, SAFETY, cfg, 0.0, 0.05, backend="numpy")
+        assert got.offending == ref.offending
+        seen.add(got.reason)
+    assert {"obstacle", "feasible"} <= seen

@@ -817,7 +817,8 @@ def test_compiled_best_margin_angle_is_the_python_loop(monkeypatch):
     for case in range(40):
         q = random_q(rng)
         flange = ROBOT._flange(ROBOT.fk(q))
-        segs = _random_obstacles(rng, ROBOT.key_points(q)[1], int(rng.integers(1, 6)), False)
+        # (up to 32 elements: the compiled loop visits them in another order)
+        segs = _random_obstacles(rng, ROBOT.key_points(q)[1], int(rng.integers(1, 33)), False)
         starts = np.sort(rng.uniform(-math.pi, math.pi, 2))
         arcs = ArcSet(
             [(starts[0], starts[0] + rng.uniform(0.05, 1.0)), (starts[1], starts[1] + 0.3)]

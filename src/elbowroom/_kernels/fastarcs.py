@@ -49,6 +49,8 @@ kernel                             reference (``elbowroom.safety.*``)
                                    (``feasible.exact_sets``)
 :func:`extrapolate`                ``ExactMethod._ahead`` (the look-ahead)
 :func:`best_margins`               ``feasible._best_margins`` (to rounding)
+:func:`weakest`                    ``feasible._offending``'s argmin of the best
+                                   margins (the same bits as :func:`best_margins`)
 :func:`best_margin_angle`          the loop of ``ExactMethod._best_margin_angle``
 :func:`intersect`                  :meth:`elbowroom.safety.arcs.ArcSet.intersect`
 =================================  =================================================
@@ -361,14 +363,22 @@ def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
     Python's tuple comparison of ``(-margin, distance)``, so the same choice. Returns
     ``(found, alpha)``.
 
-    Two savings that keep the choice: only the margins are computed (``margins``
-    also computes the Euclidean clearances, unused there), and an angle is left as
-    soon as one element's margin is below the best angle's margin (its key is then
-    strictly greater, whatever the other elements give).
+    Three savings that keep the choice: only the margins are computed (``margins``
+    also computes the Euclidean clearances, unused there); an angle is left as soon
+    as one element's margin is below the best angle's margin (its key is then
+    strictly greater, whatever the other elements give); and the element that had
+    the smallest margin at the last angle is evaluated first (it usually decides
+    the next angle's exit). The smallest margin is the same in any element order:
+    ``m < margin`` is numba's ``min(margin, m)`` (a NaN is skipped either way), and
+    a zero's sign, the one thing the order could change, does not change a
+    comparison of the keys.
     """
     q = np.empty(7)
     found = False
     best, b0, b1 = 0.0, 0.0, 0.0
+    n_elem = segs.shape[0]
+    first = 0
+    low = 0
     for i in range(alphas.shape[0]):
         a = alphas[i]
         if ik_into(geom, f, a, config, q) == UNREACHABLE:
@@ -377,12 +387,18 @@ def best_margin_angle(geom, f, config, alphas, alpha_prev, segs, r_min, r_max):
         ps, pe, pw = pts[0], pts[1], pts[2]
         margin = np.inf
         worse = False
-        for k in range(segs.shape[0]):
+        for j in range(n_elem):
+            # the element that decided the last angle first (it most often decides this
+            # one too); the minimum over all elements is the same in any order
+            k = first if j == 0 else (j - 1 if j <= first else j)
             m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0] - 0.0
-            margin = min(margin, m)
+            if m < margin:
+                margin = m
+                low = k
             if found and -margin > b0:
                 worse = True
                 break
+        first = low
         if worse:
             continue
         k0, k1 = -margin, abs(_py_wrap(a - alpha_prev))
@@ -427,3 +443,113 @@ def best_margins(geom, f, segs, seg_radius, partner, r_min, r_max, n_report):
                 best[k] = m
                 where[k] = a
     return True, best, where
+
+
+@_jit
+def _report_elbows(f, geom, n_report):
+    """The elbow positions of :func:`best_margins`' ``n_report`` arm angles, (n, 3), with
+    the same expressions (the same bits), and the circle's ``(ok, ps, pw)``."""
+    ok, ps, pw, _, centre, radius, v0, w0 = _circle(geom, f)
+    pes = np.empty((n_report, 3))
+    if not ok:
+        return False, ps, pw, pes
+    step = TWO_PI / n_report
+    for i in range(n_report):
+        a = i * step - PI
+        ca, sa = math.cos(a), math.sin(a)
+        for j in range(3):
+            pes[i, j] = centre[j] + radius * (ca * v0[j] + sa * w0[j])
+    return True, ps, pw, pes
+
+
+@_jit
+def _spread(n):
+    """The indices 0..n-1 in bit-reversed order of the next power of two (those below
+    n): an order that covers the circle of :func:`best_margins`' angles evenly early."""
+    bits = 0
+    while (1 << bits) < n:
+        bits += 1
+    out = np.empty(n, dtype=np.int64)
+    c = 0
+    for i in range(1 << bits):
+        r = 0
+        for b in range(bits):
+            if i & (1 << b):
+                r |= 1 << (bits - 1 - b)
+        if r < n:
+            out[c] = r
+            c += 1
+    return out
+
+
+#: :func:`weakest` screens every candidate at this many of the report's angles first
+#: (a lower bound of its best margin) and then completes them from the lowest bound
+#: up: the weakest is usually first, and the others are left after a few angles.
+WEAK_SCREEN = 8
+
+
+@_jit
+def _element_margin(ps, pe, pw, segs, partner, seg_radius, k, other, r_min, r_max):
+    """The value :func:`best_margins` maximises for element ``k`` at the elbow ``pe``
+    (the same expressions: with a predicted position, ``other``, the smaller of the two
+    margins), minus its radius."""
+    m = segment_margin(ps, pe, pw, segs[k, 0], segs[k, 1], r_min, r_max)[0]
+    if other:
+        m2 = segment_margin(ps, pe, pw, partner[k, 0], partner[k, 1], r_min, r_max)[0]
+        m = m2 if m2 < m else m
+    return m - seg_radius[k]
+
+
+@_jit
+def weakest(geom, f, segs, seg_radius, partner, r_min, r_max, n_report, cand):
+    """``cand[np.argmin(best[cand])]`` with ``best`` the first result of
+    :func:`best_margins` (the candidate with the smallest best margin, the first on a
+    tie: ``FeasibleResult.offending``), without every candidate's full maximum.
+
+    Each candidate's best margin is the maximum over the same angles of the same
+    values (the same expressions as :func:`best_margins`, so the same bits; a maximum
+    is the same in any order of the angles, ``m > run``, NaN skipped as there). Every
+    candidate's running maximum over the first WEAK_SCREEN angles of :func:`_spread`'s
+    order is a lower bound of its best margin; the candidates are then completed in
+    the order of that bound, and a candidate is left as soon as its running maximum
+    is above the smallest best margin found (or equal to it, from a later candidate:
+    the first wins a tie), so the result is the argmin whatever the order.
+    ``cand`` (C,) int64, C >= 1. Returns ``(ok, index)``: ``ok`` False if the wrist is
+    out of reach.
+    """
+    ok, ps, pw, pes = _report_elbows(f, geom, n_report)
+    if not ok:
+        return False, cand[0]
+    order = _spread(n_report)
+    n_c = cand.shape[0]
+    screen = min(WEAK_SCREEN, n_report)
+    runs = np.full(n_c, -np.inf)
+    for c in range(n_c):
+        k = cand[c]
+        other = not _same(segs, partner, k)
+        for t in range(screen):
+            m = _element_margin(ps, pes[order[t]], pw, segs, partner, seg_radius, k, other,
+                                r_min, r_max)  # fmt: skip
+            if m > runs[c]:
+                runs[c] = m
+    have = False
+    low = 0.0
+    pick = 0  # (a position in cand: the first wins a tie)
+    for c in np.argsort(runs, kind="mergesort"):
+        k = cand[c]
+        run = runs[c]
+        if have and (run > low or (run == low and c > pick)):
+            continue
+        other = not _same(segs, partner, k)
+        left = False
+        for t in range(screen, n_report):
+            m = _element_margin(ps, pes[order[t]], pw, segs, partner, seg_radius, k, other,
+                                r_min, r_max)  # fmt: skip
+            if m > run:
+                run = m
+                if have and (run > low or (run == low and c > pick)):
+                    left = True
+                    break
+        if not left and (not have or run < low or (run == low and c < pick)):
+            have, low, pick = True, run, c
+    return True, cand[pick]

@@ -411,6 +411,8 @@ def _union_result(fa, robot, config, safety, lo, hi, args, iv, nj, nc, radius, p
         fa.element_flags(*args)
         one = np.zeros((1, 2, 3))  # (also where this call has no element)
         fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
+        fa.weakest(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT,
+                   np.zeros(1, dtype=np.int64))  # fmt: skip
         fa.best_margin_angle(robot.geometry, flange, config, np.zeros(1), 0.0, one, 0.1, 0.2)
         fa.joint_cut(robot.geometry, flange, config, lo, hi, np.array([[-1.0, 1.0]]), 1)
     elements, blocked, binding = (
@@ -688,6 +690,23 @@ class _Diagnostics:
     def alpha(self) -> np.ndarray:
         return self._get()[1]
 
+    def weakest(self, idx: np.ndarray) -> int:
+        """``idx[np.argmin(self.margin_of(idx))]``: the element of ``idx`` (int64, not
+        empty) with the smallest best margin, the first on a tie (compiled:
+        ``fastarcs.weakest``, which leaves a candidate once it cannot be the smallest,
+        from the same values)."""
+        geometry, flange, safety, segs, radius, predicted, fa = self.args
+        if self.best is not None or fa is None:
+            return int(idx[np.argmin(self.margin_of(idx))])
+        ok, k = fa.weakest(
+            geometry, flange, segs, _zero_radius(segs, radius),
+            segs if predicted is None else predicted, safety.r_min, safety.r_max, _N_REPORT,
+            np.ascontiguousarray(idx, dtype=np.int64),
+        )  # fmt: skip
+        if not ok:
+            raise _unreachable(flange)
+        return int(k)
+
 
 def _offending(res: FeasibleResult, diag: _Diagnostics) -> int:
     """The offending element of an infeasible result (FeasibleResult.offending): the
@@ -698,7 +717,7 @@ def _offending(res: FeasibleResult, diag: _Diagnostics) -> int:
     cand = np.flatnonzero(res.blocked if res.reason == "obstacle" else res.binding)
     if cand.size == 0:  # (no binding element: argmin over all-inf margins)
         return 0
-    return int(cand[np.argmin(diag.margin_of(cand))])
+    return diag.weakest(cand)
 
 
 def _best_margins(geometry, flange, safety, segs, radius=None, predicted=None, fa=None):
