@@ -423,7 +423,7 @@ def test_union_kernel_is_the_intersection_of_the_element_sets():
     # random kinds of _random_case plus crowds of up to 40 overlapping elements, capsule
     # radii and predicted positions.
     rng = np.random.default_rng(20261217)
-    seen = {"partial": 0, "pairs": 0, "crowd": 0}
+    seen = {"partial": 0, "pairs": 0, "crowd": 0, "empty": 0, "full": 0}
     for case in range(N_UNION_CASES):
         pose, obst, _, tol, required, _ = _random_case(rng)
         segs = np.ascontiguousarray(F._fast_obstacles(FA, obst))
@@ -451,8 +451,16 @@ def test_union_kernel_is_the_intersection_of_the_element_sets():
         sets = [ArcSet._from_canonical(elem[off[j] : off[j + 1]]) for j in range(k)]
         want = [1 if a.is_empty else 2 if a.is_full else 0 for a in sets]
         assert FA.element_flags(*args)[1].tolist() == want, case
+        # element_tests: one of the two answers, each stopped early
+        empty = FA.element_tests(*args, FA.STOP_GOOD)
+        partial = FA.element_tests(*args, FA.STOP_BAD)
+        assert empty[0] == 0 and empty[1].tolist() == [w == 1 for w in want], case
+        assert partial[0] == 0 and partial[1].tolist() == [w != 2 for w in want], case
+        seen["empty"] += 1 in want
+        seen["full"] += 2 in want
         seen["partial"] += 0 < n and not ArcSet._from_canonical(clear).is_full
     assert seen["partial"] > 50 and seen["pairs"] > 50 and seen["crowd"] > 50
+    assert seen["empty"] > 10 and seen["full"] > 50
 
 
 @needs_numba
@@ -467,10 +475,12 @@ def test_union_kernel_degenerate_inputs():
     bad[0, 1, 1] = math.inf
     args = _kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), bad)
     assert FA.union_clearance(*args)[0] == FA.BAD_OBSTACLE
+    assert FA.element_tests(*args, FA.STOP_GOOD)[0] == FA.BAD_OBSTACLE
     far = np.eye(4)
     far[:3, 3] = [5.0, 0.0, 0.3]
     args = (ROBOT.geometry, far, *_kernel_args(pose, segs, 1e-4, 0.0, np.zeros(1), segs)[2:])
     assert FA.union_clearance(*args)[0] == K.IKStatus.UNREACHABLE
+    assert FA.element_tests(*args, FA.STOP_BAD)[0] == K.IKStatus.UNREACHABLE
 
 
 #: Random cases of the exact step's fused call (fastarcs.exact_sets).

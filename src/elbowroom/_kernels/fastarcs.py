@@ -116,9 +116,12 @@ from .fastarcs_joints import (  # noqa: F401
     sinusoids,
 )
 from .fastarcs_refine import (  # noqa: F401
+    STOP_BAD,
+    STOP_GOOD,
     _refine,
     clearance,
     element_flags,
+    element_tests,
     union_clearance,
 )
 from .fastarcs_sets import (  # noqa: F401

@@ -29,6 +29,11 @@ from .fastarcs_sets import (
     intersect,
 )
 
+#: :func:`_refine`'s ``stop``: once a feasible and an infeasible cell are found (the set
+#: is neither empty nor full), once a feasible one is (not empty), once an infeasible
+#: one is (not full).
+STOP_BOTH, STOP_GOOD, STOP_BAD = 1, 2, 3
+
 # The constants are the reference modules' own (one definition each); numba freezes
 # them into the machine code, and make_jit keys the cache on their values and FILES.
 _jit = make_jit(globals(), FILES)
@@ -79,6 +84,12 @@ def _refine(
     only), so the result is the intersection of the two positions' certified sets,
     found in one pass: where one position is certified infeasible, the other's
     boundary is not refined (:func:`clearance`).
+
+    ``stop`` (int): 0 the whole set; STOP_BOTH stop once a feasible and an infeasible
+    cell are known, STOP_GOOD once a feasible cell is, STOP_BAD once an infeasible
+    cell is (the cells found up to there are the set's: the same cells in the same
+    order, so whether the set is empty or full is the whole refinement's answer).
+    Returns ``(cells, n, any_bad)``.
     """
     depth_max = COARSE_BITS + SPLIT_BITS * levels
     st_d, st_m = st_i[:, 0], st_i[:, 2]
@@ -93,7 +104,7 @@ def _refine(
     n = 0
     any_bad = False
     while top > 0:
-        if stop and any_bad and n > 0:
+        if stop != 0 and (n > 0 or stop == STOP_BAD) and (any_bad or stop == STOP_GOOD):
             break
         top -= 1
         d, i, mask = st_d[top], st_i[top], st_m[top]
@@ -205,7 +216,7 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     for k in range(n_elem):
         cells, n, _ = _refine(
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], False,
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], 0,
         )  # fmt: skip
         elem = _grow(elem, total + n)
         for j in range(n):
@@ -244,13 +255,43 @@ def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partne
     for k in range(n_elem):
         cells, n, any_bad = _refine(
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], True,
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], STOP_BOTH,
         )  # fmt: skip
         if n == 0:
             flags[k] = 1
         elif not any_bad:
             flags[k] = 2
     return 0, flags
+
+
+@_jit
+def element_tests(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, stop):
+    """Per element one of :func:`element_flags`' two answers, each element's
+    :func:`_refine` stopped as soon as it is known: ``stop`` STOP_GOOD, whether its set
+    is empty (stops at its first feasible cell), or STOP_BAD, whether it is not the
+    full circle (stops at its first infeasible cell).
+
+    Returns ``(status, out)``: status as :func:`clearance`'s; ``out`` (K,) bool, the
+    answer per element (``element_flags == 1``, resp. ``element_flags != 2``).
+    """
+    n_elem = segs.shape[0]
+    out = np.zeros(n_elem, dtype=np.bool_)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, out
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, out
+    cells = np.empty((16, 2), dtype=np.int64)
+    size = COARSE_BITS + SPLIT_BITS * levels + 3
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    for k in range(n_elem):
+        cells, n, any_bad = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], stop,
+        )  # fmt: skip
+        out[k] = n == 0 if stop == STOP_GOOD else any_bad
+    return 0, out
 
 
 @_jit

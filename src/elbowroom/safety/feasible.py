@@ -408,7 +408,7 @@ def _union_result(fa, robot, config, safety, lo, hi, args, iv, nj, nc, radius, p
     if not _WARM:  # the first call of the process: compile (or load) the lazy kernels too,
         _WARM.append(True)  # outside the control loop (control/warmup.py runs this first)
         per.elements()
-        fa.element_flags(*args)
+        fa.element_tests(*args, fa.STOP_GOOD)
         one = np.zeros((1, 2, 3))  # (also where this call has no element)
         fa.best_margins(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT)
         fa.weakest(robot.geometry, flange, one, np.zeros(1), one, 0.1, 0.2, _N_REPORT,
@@ -557,16 +557,18 @@ class _PerElement:
     """Per-element sets and flags of a compiled result, computed once on first request
     (``fastarcs.clearance`` with the arguments of the result's branch and bound, whose
     arrays are the result's own copies). The flags alone (``blocked``, ``binding``:
-    what ``reason`` and ``offending`` need) come from ``fastarcs.element_flags``, which
-    stops each element's search once its set is known to be neither empty nor full."""
+    what ``reason`` and ``offending`` need) come from ``fastarcs.element_tests``, which
+    stops each element's search once its answer is known (``blocked``: at its first
+    feasible cell; ``binding``: at its first infeasible cell)."""
 
-    __slots__ = ("args", "done", "fa", "flags")
+    __slots__ = ("args", "done", "empty", "fa", "partial")
 
     def __init__(self, fa, args) -> None:
         self.fa = fa
         self.args = args
         self.done = None
-        self.flags = None
+        self.empty = None
+        self.partial = None
 
     def elements(self) -> tuple[ArcSet, ...]:
         if self.done is None:
@@ -574,21 +576,21 @@ class _PerElement:
             self.done = tuple(_split(elem, off.tolist()))
         return self.done
 
-    def _flags(self) -> np.ndarray:
-        if self.flags is None:
-            if self.done is not None:
-                self.flags = np.array(
-                    [1 if a.is_empty else 2 if a.is_full else 0 for a in self.done], dtype=np.int64
-                )
-            else:
-                self.flags = self.fa.element_flags(*self.args)[1]
-        return self.flags
-
     def blocked(self) -> np.ndarray:
-        return self._flags() == 1
+        if self.empty is None:
+            if self.done is not None:
+                self.empty = np.array([a.is_empty for a in self.done], dtype=bool)
+            else:
+                self.empty = self.fa.element_tests(*self.args, self.fa.STOP_GOOD)[1]
+        return self.empty
 
     def binding(self) -> np.ndarray:
-        return self._flags() != 2
+        if self.partial is None:
+            if self.done is not None:
+                self.partial = np.array([not a.is_full for a in self.done], dtype=bool)
+            else:
+                self.partial = self.fa.element_tests(*self.args, self.fa.STOP_BAD)[1]
+        return self.partial
 
 
 def _result(
@@ -650,12 +652,16 @@ def best_margin_angle(geometry, flange, config, alphas, alpha_prev, segs, r_min,
 
 
 def _reason(res: FeasibleResult) -> str:
-    """:attr:`FeasibleResult.reason` of an empty result within the joint limits."""
+    """:attr:`FeasibleResult.reason` of an empty result within the joint limits.
+
+    A clearance set that is not empty is within every element's set (their
+    intersection), so no element is blocked then: the per-element flags are read only
+    where the clearance set is empty."""
+    if not res.clearance.is_empty:
+        return "combined"
     if res.blocked.any():
         return "obstacle"
-    if res.clearance.is_empty:
-        return "obstacles"
-    return "combined"
+    return "obstacles"
 
 
 class _Diagnostics:
