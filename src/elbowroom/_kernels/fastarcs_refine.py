@@ -159,12 +159,37 @@ def _refine(
                     st_b[top + 1, j] = mid[j]
                     st_a[top, j] = mid[j]
                 st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
+                if stop >= STOP_GOOD:
+                    _toward(st_i, st_a, st_b, top, mask, stop == STOP_GOOD)  # (st_i: the indices)
                 top += 2
                 continue
         if good:
             shift = depth_max - d
             cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
     return cells, n, any_bad
+
+
+@_jit
+def _toward(idx, st_a, st_b, top, mask, up):
+    """Put the child of :func:`_refine`'s two new stack rows (``top``, ``top + 1``: the
+    same depth and mask; ``idx`` the stack's cell indices) whose smallest mean term value is larger (``up``) or smaller
+    on top, where the search stops at the first feasible (infeasible) cell: it finds
+    one sooner there. Every cell gets the decision it gets in any order (a cell's
+    decision depends only on its own end values and its parent's mask), so the
+    answer is the same."""
+    lo_top, lo_low = math.inf, math.inf
+    for j in range(6):
+        if mask & (1 << j):
+            a = 0.5 * (st_a[top + 1, j] + st_b[top + 1, j])
+            b = 0.5 * (st_a[top, j] + st_b[top, j])
+            lo_top = a if a < lo_top else lo_top
+            lo_low = b if b < lo_low else lo_low
+    if (lo_low > lo_top) if up else (lo_low < lo_top):
+        idx[top], idx[top + 1] = idx[top + 1], idx[top]
+        for j in range(6):
+            x, y = st_a[top, j], st_b[top, j]
+            st_a[top, j], st_b[top, j] = st_a[top + 1, j], st_b[top + 1, j]
+            st_a[top + 1, j], st_b[top + 1, j] = x, y
 
 
 @_jit
