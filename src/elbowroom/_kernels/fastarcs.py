@@ -488,7 +488,9 @@ def _spread(n):
 #: :func:`weakest` screens every candidate at this many of the report's angles first
 #: (a lower bound of its best margin) and then completes them from the lowest bound
 #: up: the weakest is usually first, and the others are left after a few angles.
-WEAK_SCREEN = 8
+#: Measured on the K=32 scene's 27 infeasible-step calls (per-call minimum of 5, median):
+#: 1: 67 us, 2: 70 us, 4: 58 us, 8: 80 us, 16: 127 us.
+WEAK_SCREEN = 4
 
 
 @_jit

@@ -160,7 +160,7 @@ def _refine(
                     st_a[top, j] = mid[j]
                 st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
                 if stop >= STOP_GOOD:
-                    _toward(st_i, st_a, st_b, top, mask, stop == STOP_GOOD)  # (st_i: the indices)
+                    _toward(st_i, st_a, st_b, top, mask, stop == STOP_GOOD)
                 top += 2
                 continue
         if good:
@@ -171,12 +171,12 @@ def _refine(
 
 @_jit
 def _toward(idx, st_a, st_b, top, mask, up):
-    """Put the child of :func:`_refine`'s two new stack rows (``top``, ``top + 1``: the
-    same depth and mask; ``idx`` the stack's cell indices) whose smallest mean term value is larger (``up``) or smaller
-    on top, where the search stops at the first feasible (infeasible) cell: it finds
-    one sooner there. Every cell gets the decision it gets in any order (a cell's
-    decision depends only on its own end values and its parent's mask), so the
-    answer is the same."""
+    """Of :func:`_refine`'s two new stack rows (``top``, ``top + 1``: the same depth
+    and mask; ``idx`` the stack's cell indices), put on top the child whose smallest
+    mean term value is the larger (``up``) or the smaller, where the search stops at
+    the first feasible (infeasible) cell: it finds one sooner there. Every cell gets
+    the decision it gets in any order (a cell's decision depends only on its own end
+    values and its parent's mask), so the answer is the same."""
     lo_top, lo_low = math.inf, math.inf
     for j in range(6):
         if mask & (1 << j):
@@ -337,6 +337,16 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
     arcs. ``r_lo``, ``r_hi`` (K,) the elements' cone radii with the margin and their
     radii added. Writes merged ``[lo, hi)`` cells to ``cells`` (n, 2) int64 and
     returns ``(cells, n)``.
+
+    A saving that leaves every decision as it is: a split does not evaluate the
+    elements at the shared midpoint; a child evaluates an element there when it
+    first needs that element's end values (the left child hands the values to its
+    sibling), so an element is not evaluated at the ends of a cell that an earlier
+    element rules out. A cell's decision for an element depends only on its mask
+    and end values, which are the same values (the same expressions at the same arm
+    angle, ``-pi + (i + 1/2) width`` of the parent) whenever they are evaluated.
+    (Visiting first the element that ruled out the last cell was tried: the median
+    the same, the p99 4 % slower, not kept.)
     """
     n_elem = masks.shape[0]
     depth_max = COARSE_BITS + SPLIT_BITS * levels
@@ -346,6 +356,9 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
     st_m = np.empty((size, n_elem), dtype=np.int64)
     st_a = np.empty((size, n_elem, 6))
     st_b = np.empty((size, n_elem, 6))
+    # whether a row's end values of an element are evaluated (else: the parent's midpoint)
+    ok_a = np.ones((size, n_elem), dtype=np.bool_)
+    ok_b = np.ones((size, n_elem), dtype=np.bool_)
     mid = np.empty((n_elem, 6))
     ca, sa = math.cos(-PI), math.sin(-PI)
     for k in range(n_elem):
@@ -376,6 +389,8 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
             half = 0.5 * width
             ref_level = d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0
             have_cs = False
+            have_end = False
+            ce, se = 0.0, 0.0
             bad = False
             active = 0
             for k in range(n_elem):
@@ -407,6 +422,25 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                         if bad:
                             break
                         mk &= ~flat
+                if mk and not (ok_a[top, k] and ok_b[top, k]):
+                    # the parent's midpoint (this cell's right end for a left child,
+                    # its left end for a right child), with the parent's expression
+                    if not have_end:
+                        a_p = -PI + ((i >> 1) + 0.5) * (TWO_PI / float(np.int64(1) << (d - 1)))
+                        ce, se = math.cos(a_p), math.sin(a_p)
+                        have_end = True
+                    if not ok_a[top, k]:
+                        _cell_terms(el, k, m[k], ce, se, ew, l1, l2, r_lo[k], r_hi[k],
+                                    st_a[top, k])  # fmt: skip
+                        ok_a[top, k] = True
+                    else:
+                        _cell_terms(el, k, m[k], ce, se, ew, l1, l2, r_lo[k], r_hi[k],
+                                    st_b[top, k])  # fmt: skip
+                        ok_b[top, k] = True
+                        if (i & 1) == 0 and not ok_a[top - 1, k]:  # the sibling's left end
+                            for j in range(6):
+                                st_a[top - 1, k, j] = st_b[top, k, j]
+                            ok_a[top - 1, k] = True
                 for j in range(6):
                     if mk & (1 << j):
                         b = bound if j < 3 else bound2
@@ -426,9 +460,8 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
             if active == 0:
                 good = True
             else:
-                if not have_cs:
-                    ca, sa = math.cos(alpha), math.sin(alpha)
-                # right child (mid, b) stays in this row, left child (a, mid) on top
+                # right child (mid, b) stays in this row, left child (a, mid) on top;
+                # the midpoint's values are evaluated where a child needs them
                 st_d[top + 1], st_i[top + 1] = d + 1, 2 * i
                 st_d[top], st_i[top] = d + 1, 2 * i + 1
                 for k in range(n_elem):
@@ -436,11 +469,12 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                     st_m[top + 1, k] = mk
                     if mk == 0:
                         continue
-                    _cell_terms(el, k, mk, ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
                     for j in range(6):
                         st_a[top + 1, k, j] = st_a[top, k, j]
-                        st_b[top + 1, k, j] = mid[k, j]
-                        st_a[top, k, j] = mid[k, j]
+                    ok_a[top + 1, k] = True
+                    ok_b[top + 1, k] = False
+                    ok_a[top, k] = False
+                    ok_b[top, k] = True
                 top += 2
                 continue
         if good:
