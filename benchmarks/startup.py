@@ -205,11 +205,16 @@ def _exact_fallback(ctx: Context) -> Bench:
 
 #: Segment counts of the scaling rows.
 SEGMENTS = (1, 4, 16, 32, 64, 100)
+#: Segment counts also measured without the hardware stage (the exact step's own sets
+#: and fallbacks, without the stage's planning and foresight, issue 15).
+SEGMENTS_NO_STAGE = (32, 64)
 
 
-def _exact_segments(ctx: Context, k: int, preview: bool) -> Bench:
+def _exact_segments(ctx: Context, k: int, preview: bool, stage: bool = True) -> Bench:
     """The exact step on the paper's task with the paper's 4 arm segments plus random
-    segments near the arm (seeded), K in total; with the task's preview or without."""
+    segments near the arm (seeded), K in total; with the task's preview or without;
+    with the hardware stage (the default) or without (``stage``: the feasible sets and
+    their fallbacks without the stage's planning and foresight)."""
     from elbowroom.control.avoider import Avoider
     from elbowroom.experiments.scenarios import paper_experiment
 
@@ -229,7 +234,7 @@ def _exact_segments(ctx: Context, k: int, preview: bool) -> Bench:
     else:
         obst = base
     av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, "exact", preferred=sc.preferred,
-                 config=sc.config)  # fmt: skip
+                 config=sc.config, hardware_stage=stage)  # fmt: skip
     horizon = 30
     args = [
         (sc.poses[i], np.ascontiguousarray(obst[i]), None,
@@ -240,7 +245,8 @@ def _exact_segments(ctx: Context, k: int, preview: bool) -> Bench:
     def step(pose, segs, t, pv):
         return av.step(pose, segs, t, preview=pv)
 
-    return Bench(step, args, 1, note=f"paper task, K={k}, preview {'on' if preview else 'off'}")
+    note = f"paper task, K={k}, preview {'on' if preview else 'off'}"
+    return Bench(step, args, 1, note=note + ("" if stage else ", hardware_stage=False"))
 
 
 def _register_segments():
@@ -252,6 +258,13 @@ def _register_segments():
                 return _exact_segments(ctx, k, preview)
 
             register(name, repeat=1000 if k <= 32 else 300)(setup)
+    for k in SEGMENTS_NO_STAGE:
+        name = f"elbowroom Avoider.step, exact, K={k}, preview off, no hardware stage"
+
+        def setup(ctx, k=k):
+            return _exact_segments(ctx, k, False, stage=False)
+
+        register(name, repeat=1000 if k <= 32 else 300)(setup)
 
 
 _register_segments()
