@@ -29,6 +29,11 @@ from .fastarcs_sets import (
     intersect,
 )
 
+#: :func:`_refine`'s ``stop``: once a feasible and an infeasible cell are found (the set
+#: is neither empty nor full), once a feasible one is (not empty), once an infeasible
+#: one is (not full).
+STOP_BOTH, STOP_GOOD, STOP_BAD = 1, 2, 3
+
 # The constants are the reference modules' own (one definition each); numba freezes
 # them into the machine code, and make_jit keys the cache on their values and FILES.
 _jit = make_jit(globals(), FILES)
@@ -79,6 +84,12 @@ def _refine(
     only), so the result is the intersection of the two positions' certified sets,
     found in one pass: where one position is certified infeasible, the other's
     boundary is not refined (:func:`clearance`).
+
+    ``stop`` (int): 0 the whole set; STOP_BOTH stop once a feasible and an infeasible
+    cell are known, STOP_GOOD once a feasible cell is, STOP_BAD once an infeasible
+    cell is (the cells found up to there are the set's: the same cells in the same
+    order, so whether the set is empty or full is the whole refinement's answer).
+    Returns ``(cells, n, any_bad)``.
     """
     depth_max = COARSE_BITS + SPLIT_BITS * levels
     st_d, st_m = st_i[:, 0], st_i[:, 2]
@@ -93,7 +104,7 @@ def _refine(
     n = 0
     any_bad = False
     while top > 0:
-        if stop and any_bad and n > 0:
+        if stop != 0 and (n > 0 or stop == STOP_BAD) and (any_bad or stop == STOP_GOOD):
             break
         top -= 1
         d, i, mask = st_d[top], st_i[top], st_m[top]
@@ -148,12 +159,37 @@ def _refine(
                     st_b[top + 1, j] = mid[j]
                     st_a[top, j] = mid[j]
                 st_d[top], st_i[top], st_m[top] = d + 1, 2 * i + 1, mask
+                if stop >= STOP_GOOD:
+                    _toward(st_i, st_a, st_b, top, mask, stop == STOP_GOOD)
                 top += 2
                 continue
         if good:
             shift = depth_max - d
             cells, n = _append_cell(cells, n, i << shift, (i + 1) << shift)
     return cells, n, any_bad
+
+
+@_jit
+def _toward(idx, st_a, st_b, top, mask, up):
+    """Of :func:`_refine`'s two new stack rows (``top``, ``top + 1``: the same depth
+    and mask; ``idx`` the stack's cell indices), put on top the child whose smallest
+    mean term value is the larger (``up``) or the smaller, where the search stops at
+    the first feasible (infeasible) cell: it finds one sooner there. Every cell gets
+    the decision it gets in any order (a cell's decision depends only on its own end
+    values and its parent's mask), so the answer is the same."""
+    lo_top, lo_low = math.inf, math.inf
+    for j in range(6):
+        if mask & (1 << j):
+            a = 0.5 * (st_a[top + 1, j] + st_b[top + 1, j])
+            b = 0.5 * (st_a[top, j] + st_b[top, j])
+            lo_top = a if a < lo_top else lo_top
+            lo_low = b if b < lo_low else lo_low
+    if (lo_low > lo_top) if up else (lo_low < lo_top):
+        idx[top], idx[top + 1] = idx[top + 1], idx[top]
+        for j in range(6):
+            x, y = st_a[top, j], st_b[top, j]
+            st_a[top, j], st_b[top, j] = st_a[top + 1, j], st_b[top + 1, j]
+            st_a[top + 1, j], st_b[top + 1, j] = x, y
 
 
 @_jit
@@ -205,7 +241,7 @@ def clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     for k in range(n_elem):
         cells, n, _ = _refine(
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], False,
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], 0,
         )  # fmt: skip
         elem = _grow(elem, total + n)
         for j in range(n):
@@ -244,13 +280,43 @@ def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partne
     for k in range(n_elem):
         cells, n, any_bad = _refine(
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], True,
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], STOP_BOTH,
         )  # fmt: skip
         if n == 0:
             flags[k] = 1
         elif not any_bad:
             flags[k] = 2
     return 0, flags
+
+
+@_jit
+def element_tests(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, stop):
+    """Per element one of :func:`element_flags`' two answers, each element's
+    :func:`_refine` stopped as soon as it is known: ``stop`` STOP_GOOD, whether its set
+    is empty (stops at its first feasible cell), or STOP_BAD, whether it is not the
+    full circle (stops at its first infeasible cell).
+
+    Returns ``(status, out)``: status as :func:`clearance`'s; ``out`` (K,) bool, the
+    answer per element (``element_flags == 1``, resp. ``element_flags != 2``).
+    """
+    n_elem = segs.shape[0]
+    out = np.zeros(n_elem, dtype=np.bool_)
+    if not finite(segs) or not finite(partner):
+        return BAD_OBSTACLE, out
+    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
+    if not ok:
+        return UNREACHABLE, out
+    cells = np.empty((16, 2), dtype=np.int64)
+    size = COARSE_BITS + SPLIT_BITS * levels + 3
+    st_i = np.empty((size, 3), dtype=np.int64)
+    st_ab = np.empty((2, size, 6))
+    for k in range(n_elem):
+        cells, n, any_bad = _refine(
+            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
+            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], stop,
+        )  # fmt: skip
+        out[k] = n == 0 if stop == STOP_GOOD else any_bad
+    return 0, out
 
 
 @_jit
@@ -271,6 +337,16 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
     arcs. ``r_lo``, ``r_hi`` (K,) the elements' cone radii with the margin and their
     radii added. Writes merged ``[lo, hi)`` cells to ``cells`` (n, 2) int64 and
     returns ``(cells, n)``.
+
+    A saving that leaves every decision as it is: a split does not evaluate the
+    elements at the shared midpoint; a child evaluates an element there when it
+    first needs that element's end values (the left child hands the values to its
+    sibling), so an element is not evaluated at the ends of a cell that an earlier
+    element rules out. A cell's decision for an element depends only on its mask
+    and end values, which are the same values (the same expressions at the same arm
+    angle, ``-pi + (i + 1/2) width`` of the parent) whenever they are evaluated.
+    (Visiting first the element that ruled out the last cell was tried: the median
+    the same, the p99 4 % slower, not kept.)
     """
     n_elem = masks.shape[0]
     depth_max = COARSE_BITS + SPLIT_BITS * levels
@@ -280,6 +356,9 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
     st_m = np.empty((size, n_elem), dtype=np.int64)
     st_a = np.empty((size, n_elem, 6))
     st_b = np.empty((size, n_elem, 6))
+    # whether a row's end values of an element are evaluated (else: the parent's midpoint)
+    ok_a = np.ones((size, n_elem), dtype=np.bool_)
+    ok_b = np.ones((size, n_elem), dtype=np.bool_)
     mid = np.empty((n_elem, 6))
     ca, sa = math.cos(-PI), math.sin(-PI)
     for k in range(n_elem):
@@ -310,6 +389,8 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
             half = 0.5 * width
             ref_level = d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0
             have_cs = False
+            have_end = False
+            ce, se = 0.0, 0.0
             bad = False
             active = 0
             for k in range(n_elem):
@@ -341,6 +422,25 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                         if bad:
                             break
                         mk &= ~flat
+                if mk and not (ok_a[top, k] and ok_b[top, k]):
+                    # the parent's midpoint (this cell's right end for a left child,
+                    # its left end for a right child), with the parent's expression
+                    if not have_end:
+                        a_p = -PI + ((i >> 1) + 0.5) * (TWO_PI / float(np.int64(1) << (d - 1)))
+                        ce, se = math.cos(a_p), math.sin(a_p)
+                        have_end = True
+                    if not ok_a[top, k]:
+                        _cell_terms(el, k, m[k], ce, se, ew, l1, l2, r_lo[k], r_hi[k],
+                                    st_a[top, k])  # fmt: skip
+                        ok_a[top, k] = True
+                    else:
+                        _cell_terms(el, k, m[k], ce, se, ew, l1, l2, r_lo[k], r_hi[k],
+                                    st_b[top, k])  # fmt: skip
+                        ok_b[top, k] = True
+                        if (i & 1) == 0 and not ok_a[top - 1, k]:  # the sibling's left end
+                            for j in range(6):
+                                st_a[top - 1, k, j] = st_b[top, k, j]
+                            ok_a[top - 1, k] = True
                 for j in range(6):
                     if mk & (1 << j):
                         b = bound if j < 3 else bound2
@@ -360,9 +460,8 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
             if active == 0:
                 good = True
             else:
-                if not have_cs:
-                    ca, sa = math.cos(alpha), math.sin(alpha)
-                # right child (mid, b) stays in this row, left child (a, mid) on top
+                # right child (mid, b) stays in this row, left child (a, mid) on top;
+                # the midpoint's values are evaluated where a child needs them
                 st_d[top + 1], st_i[top + 1] = d + 1, 2 * i
                 st_d[top], st_i[top] = d + 1, 2 * i + 1
                 for k in range(n_elem):
@@ -370,11 +469,12 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                     st_m[top + 1, k] = mk
                     if mk == 0:
                         continue
-                    _cell_terms(el, k, mk, ca, sa, ew, l1, l2, r_lo[k], r_hi[k], mid[k])
                     for j in range(6):
                         st_a[top + 1, k, j] = st_a[top, k, j]
-                        st_b[top + 1, k, j] = mid[k, j]
-                        st_a[top, k, j] = mid[k, j]
+                    ok_a[top + 1, k] = True
+                    ok_b[top + 1, k] = False
+                    ok_a[top, k] = False
+                    ok_b[top, k] = True
                 top += 2
                 continue
         if good:
