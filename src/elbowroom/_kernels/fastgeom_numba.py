@@ -30,6 +30,8 @@ kernel                      reference
 :func:`rotation_to_clear`   :func:`elbowroom.control.algorithm1.rotation_to_clear`
 :func:`algorithm1`          :func:`elbowroom.control.algorithm1.algorithm1`
 :func:`foresee_scores`     the scoring loop of ``ExactMethod._foresee``
+:func:`foresee_fit`        the foresight's shared AR coefficients (its predictor)
+:func:`foresee_predict`    the foresight's obstacle prediction from them
 ==========================  ==================================================
 
 The tolerance constants are imported from the reference modules (one definition
@@ -342,6 +344,125 @@ def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_
             neg[c] = count
             key[c] = -worst
     return neg, key
+
+
+@_jit
+def foresee_fit(frames, order, ridge):
+    """AR coefficients (order,) shared by every coordinate of ``frames`` (n, N), oldest
+    first (``ExactMethod._foresee``; numpy reference ``control.exact._ar_fit_numpy``).
+
+    Least squares of y[t] ~ sum_i c_i y[t-1-i] over t = order .. n-1, y the
+    coordinates minus their window means, through the normal equations with ``ridge``
+    times their mean diagonal added (Cholesky). All zero where the window does not move.
+    """
+    n, n_x = frames.shape
+    p = order
+    y = np.empty((n_x, n))  # coordinate-major: the lag loop below reads it in order
+    for j in range(n_x):
+        mu = 0.0
+        for t in range(n):
+            mu += frames[t, j]
+        mu /= n
+        for t in range(n):
+            y[j, t] = frames[t, j] - mu
+    # lag[l, u] = <y[u], y[u - l]> (l = 0..p, u >= l); the normal equations are sums of
+    # them over ranges of u: g[i, k] (k >= i) over u = p-1-i .. n-2-i at lag k - i, the
+    # right side rhs[i] over u = p .. n-1 at lag i + 1.
+    # (the lags innermost: independent sums, not one chain of dependent additions)
+    lag = np.zeros((n, p + 1))
+    for u in range(n):
+        top = min(p, u)
+        for j in range(n_x):
+            yj = y[j, u]
+            for lg in range(top + 1):
+                lag[u, lg] += yj * y[j, u - lg]
+    g = np.zeros((p, p))
+    rhs = np.zeros(p)
+    for i in range(p):
+        for k in range(i, p):
+            a = 0.0
+            for u in range(p - 1 - i, n - 1 - i):
+                a += lag[u, k - i]
+            g[i, k] = a
+        b = 0.0
+        for u in range(p, n):
+            b += lag[u, i + 1]
+        rhs[i] = b
+    for i in range(p):
+        for k in range(i):
+            g[i, k] = g[k, i]
+    diag = 0.0
+    for i in range(p):
+        diag += g[i, i]
+    coef = np.zeros(p)
+    if not diag > 0.0:
+        return coef
+    lam = ridge * diag / p
+    for i in range(p):
+        g[i, i] += lam
+    # Cholesky g = L L^T in place (lower), then two triangular solves.
+    for i in range(p):
+        for k in range(i + 1):
+            s = g[i, k]
+            for m in range(k):
+                s -= g[i, m] * g[k, m]
+            if i == k:
+                if not s > 0.0:
+                    return np.zeros(p)
+                g[i, i] = math.sqrt(s)
+            else:
+                g[i, k] = s / g[k, k]
+    for i in range(p):
+        s = rhs[i]
+        for m in range(i):
+            s -= g[i, m] * coef[m]
+        coef[i] = s / g[i, i]
+    for i in range(p - 1, -1, -1):
+        s = coef[i]
+        for m in range(i + 1, p):
+            s -= g[m, i] * coef[m]
+        coef[i] = s / g[i, i]
+    return coef
+
+
+@_jit
+def foresee_predict(frames, coef, n_ahead, max_step):
+    """The next ``n_ahead`` rows (n_ahead, N) of ``frames`` (n, N), oldest first, by the
+    AR recursion with ``coef`` (p,) on the de-meaned coordinates; every point (three
+    consecutive coordinates) at most ``max_step`` * h from its last position at row h
+    (numpy reference ``control.exact._ar_predict_numpy``)."""
+    n, n_x = frames.shape
+    p = coef.size
+    mu = np.zeros(n_x)
+    for j in range(n_x):
+        for t in range(n):
+            mu[j] += frames[t, j]
+        mu[j] /= n
+    buf = np.empty((p + n_ahead, n_x))  # de-meaned rows, oldest first
+    for i in range(p):
+        for j in range(n_x):
+            buf[i, j] = frames[n - p + i, j] - mu[j]
+    out = np.empty((n_ahead, n_x))
+    for h in range(n_ahead):
+        r = p + h
+        for j in range(n_x):
+            s = 0.0
+            for i in range(p):
+                s += coef[i] * buf[r - 1 - i, j]
+            buf[r, j] = s
+            out[h, j] = s + mu[j]
+        cap = max_step * (h + 1)
+        for q in range(n_x // 3):
+            dx = out[h, 3 * q] - frames[n - 1, 3 * q]
+            dy = out[h, 3 * q + 1] - frames[n - 1, 3 * q + 1]
+            dz = out[h, 3 * q + 2] - frames[n - 1, 3 * q + 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > cap:
+                f = cap / d
+                out[h, 3 * q] = frames[n - 1, 3 * q] + f * dx
+                out[h, 3 * q + 1] = frames[n - 1, 3 * q + 1] + f * dy
+                out[h, 3 * q + 2] = frames[n - 1, 3 * q + 2] + f * dz
+    return out
 
 
 # --------------------------------------------------------------------------- Algorithm 1

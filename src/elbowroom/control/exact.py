@@ -122,6 +122,40 @@ FORESEE_GAINS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 #: acceleration may change by per sample: the acceleration guard's JERK_FRACTION
 #: (control/accel_guard.py), so that a candidate is a stream the stage can follow.
 FORESEE_JERK_FRACTION = 0.15
+#: Further candidates: this many arm angles spread evenly over the part of the elbow's
+#: joint-limit arc it could reach at its rate bound within the horizon, each approached
+#: with the planned acceleration and braked to a stop there (:func:`_brake_step`), kept
+#: TARGET_INSET inside the arc's ends (not parked at a joint limit). Measured, exact with
+#: preview and the stage, scenarios 0-99 (seed 0), share of negative margins with the
+#: quadratic extrapolation: without them 9.41 %, 9: 9.05 %, 15 and a stop where it is:
+#: 9.32 % (noise ~0.3 pp there).
+FORESEE_TARGETS = 9
+#: The foresight's obstacle predictor: an autoregressive model of this order, its
+#: coefficients shared by every coordinate of every element (de-meaned over the window),
+#: fitted by least squares to the last FORESEE_WINDOW frames (from FORESEE_MIN_FRAMES on;
+#: before that, the quadratic extrapolation from the last three frames). A linear
+#: predictor of this order follows the sums of a few oscillations that a person's
+#: repeated motions are (a sinusoid is an AR(2) sequence exactly). Measured on the
+#: evaluation's scenarios 0-19 (seed 0), mean error of the predicted end points 12
+#: samples ahead: quadratic 229 mm, linear 182 mm, held 123 mm, AR(6) over 40 frames
+#: 34 mm, AR(10)/60 22 mm. Share of negative margins, exact with preview and the stage,
+#: scenarios 0-99: quadratic 9.05 %, AR(6)/40 8.96 %, AR(10)/60 8.80 %, AR(14)/80
+#: 8.69 %; with the true future instead of any prediction 8.47 % (without the stage
+#: 8.15 %).
+FORESEE_ORDER = 14
+FORESEE_WINDOW = 80
+FORESEE_MIN_FRAMES = 8
+#: The fit uses at most this many of the elements' end points (spread over them; the
+#: coefficients are shared, and the fit's cost grows with the points): 4 segments whole.
+FORESEE_FIT_POINTS = 8
+#: Ridge of the predictor's normal equations, relative to their mean diagonal: keeps
+#: them solvable where the window barely moves (a standing person), far below the
+#: fit's own terms.
+FORESEE_RIDGE = 1e-9
+#: A predicted point moves at most this fast from its last position (m/s): ISO 13855's
+#: hand and arm approach speed (the scenarios' largest hand speed), so that a poor fit
+#: never predicts a person faster than a person moves.
+FORESEE_MAX_SPEED = 2.0
 
 
 class ExactMethod(ArmAngleMethod):
@@ -182,6 +216,10 @@ class ExactMethod(ArmAngleMethod):
         #: last (the foresight's velocity and acceleration estimates).
         self._prev_segs2: np.ndarray | None = None
         self._prev_segs3: np.ndarray | None = None
+        #: The foresight's predictor: the last FORESEE_WINDOW obstacle frames as rows
+        #: (FORESEE_WINDOW, 6 K), the newest last, and how many of them are filled.
+        self._frames: np.ndarray | None = None
+        self._n_frames = 0
         self._last_step: float | None = None
         #: The last step's arc-end bounds (lower, upper) on the unwrapped arm angle.
         self._prev_bounds: tuple[float, float] | None = None
@@ -193,6 +231,9 @@ class ExactMethod(ArmAngleMethod):
         self._prev_bounds = getattr(other, "_prev_bounds", None)
         self._prev_segs2 = getattr(other, "_prev_segs2", None)
         self._prev_segs3 = getattr(other, "_prev_segs3", None)
+        frames = getattr(other, "_frames", None)
+        self._frames = None if frames is None else frames.copy()
+        self._n_frames = getattr(other, "_n_frames", 0)
         self._last_step = getattr(other, "_last_step", None)
         self.last_q = getattr(other, "last_q", None)
 
@@ -437,18 +478,23 @@ class ExactMethod(ArmAngleMethod):
         self._prev_segs3 = prev
         prev_step = alpha_prev - alpha_prev2
         last_step, self._last_step = self._last_step, prev_step
+        fast = _fastgeom.get_backend("auto")
+        frames = self._remember_frame(segs)
         if prev is None or prev.shape != segs.shape or not segs.size:
             return step
-        vel = segs - prev
-        if prev2 is not None and prev2.shape == segs.shape:
-            accel = segs - 2.0 * prev + prev2
-        else:
-            accel = np.zeros_like(segs)
-        fast = _fastgeom.get_backend("auto")
+        horizon = None
+        if frames is not None:
+            horizon = _ar_horizon(frames, fast.name == "numba", self.dt, segs.shape)
+        if horizon is None:
+            vel = segs - prev
+            if prev2 is not None and prev2.shape == segs.shape:
+                accel = segs - 2.0 * prev + prev2
+            else:
+                accel = np.zeros_like(segs)
+            hs = np.arange(1, FORESEE_STEPS + 1, dtype=float)[:, None, None, None]
+            horizon = segs + vel * hs + accel * (0.5 * hs * hs)  # (H, K, 2, 3)
         geom, sv, cfg, flange = self.robot.geometry, self.safety, self.config, ctx.flange
         radius = ctx.radius
-        hs = np.arange(1, FORESEE_STEPS + 1, dtype=float)[:, None, None, None]
-        horizon = segs + vel * hs + accel * (0.5 * hs * hs)  # (H, K, 2, 3)
         lo_j, hi_j = within
         if fast.name == "numba":  # the same loop compiled (fastgeom_numba.foresee_scores)
             kern = _foresee_kernel()
@@ -486,6 +532,17 @@ class ExactMethod(ArmAngleMethod):
                 out.append(s)
             return out
 
+        def stop_at(x):
+            p, s, a, out = alpha_prev, prev_step, a0, []
+            for _ in range(FORESEE_STEPS):
+                d = x - p
+                want = math.copysign(min(lim, _brake_step(abs(d), dv)), d)
+                a = min(max(min(max(want - s, -dv), dv), a - dj), a + dj)
+                s = min(max(s + a, -lim), lim)
+                p += s
+                out.append(s)
+            return out
+
         nominal = [step] * FORESEE_STEPS
         best, best_key = step, (score(nominal) if scores is None else scores([nominal])[0])
         if best_key[0] == 0:
@@ -502,11 +559,34 @@ class ExactMethod(ArmAngleMethod):
         dj = FORESEE_JERK_FRACTION * jerk * dt * dt * dt
         a0 = 0.0 if last_step is None else prev_step - last_step
         cands = [ramp(c * dv) for c in FORESEE_GAINS]
+        reach = FORESEE_STEPS * lim
+        t_lo = max(alpha_prev - reach, lo_j + TARGET_INSET)
+        t_hi = min(alpha_prev + reach, hi_j - TARGET_INSET)
+        stops = []
+        if t_lo <= t_hi:
+            stops = [stop_at(x) for x in np.linspace(t_lo, t_hi, FORESEE_TARGETS).tolist()]
+        cands += stops
         keys = [score(c) for c in cands] if scores is None else scores(cands)
         for steps, key in zip(cands, keys, strict=True):
             if key < best_key:
                 best, best_key = steps[0], key
         return best
+
+    def _remember_frame(self, segs):
+        """Append the obstacle frame ``segs`` (K, 2, 3) to the predictor's window (a new
+        element count starts it again); the filled rows (n, 6 K), oldest first, once
+        there are FORESEE_MIN_FRAMES of them, else None."""
+        width = segs.size
+        buf = self._frames
+        if buf is None or buf.shape[1] != width or not width:
+            buf = self._frames = np.empty((FORESEE_WINDOW, width))
+            self._n_frames = 0
+        if not width:
+            return None
+        buf[:-1] = buf[1:]
+        buf[-1] = segs.reshape(-1)
+        self._n_frames = n = min(self._n_frames + 1, FORESEE_WINDOW)
+        return buf[FORESEE_WINDOW - n :] if n >= FORESEE_MIN_FRAMES else None
 
     def _best_margin_angle(self, flange, segs, arcs, alpha_prev):
         """The arm angle in ``arcs`` with the largest smallest margin of ``segs``
@@ -717,6 +797,81 @@ def _component_bounds(arcs, alpha):
     lo, hi = comp
     x = lo + (alpha - lo) % TWO_PI
     return alpha + (lo - x), alpha + (hi - x)
+
+
+def _ar_fit_numpy(frames, order, ridge):
+    """Reference of :func:`elbowroom._kernels.fastgeom_numba.foresee_fit`: the AR
+    coefficients (order,) shared by the de-meaned coordinates of ``frames`` (n, N)."""
+    y = frames - frames.mean(axis=0)
+    n = y.shape[0]
+    lags = np.stack([y[order - 1 - i : n - 1 - i] for i in range(order)])  # (p, n-p, N)
+    a = lags.reshape(order, -1)
+    g = a @ a.T
+    diag = float(np.trace(g))
+    if not diag > 0.0:
+        return np.zeros(order)
+    g[np.diag_indices(order)] += ridge * diag / order
+    try:
+        low = np.linalg.cholesky(g)
+    except np.linalg.LinAlgError:
+        return np.zeros(order)
+    z = np.linalg.solve(low, a @ y[order:].reshape(-1))
+    return np.linalg.solve(low.T, z)
+
+
+def _ar_predict_numpy(frames, coef, n_ahead, max_step):
+    """Reference of :func:`elbowroom._kernels.fastgeom_numba.foresee_predict`: the next
+    ``n_ahead`` rows (n_ahead, N) of ``frames`` (n, N), each point within ``max_step`` * h
+    of its last position."""
+    mu = frames.mean(axis=0)
+    p = coef.size
+    buf = list(frames[-p:] - mu)
+    out = np.empty((n_ahead, frames.shape[1]))
+    for h in range(n_ahead):
+        nxt = sum(c * buf[-1 - i] for i, c in enumerate(coef.tolist()))
+        buf.append(nxt)
+        out[h] = nxt + mu
+    last = frames[-1].reshape(-1, 3)
+    disp = out.reshape(n_ahead, -1, 3) - last
+    norm = np.linalg.norm(disp, axis=2, keepdims=True)
+    cap = max_step * np.arange(1, n_ahead + 1, dtype=float)[:, None, None]
+    scale = np.where(norm > cap, cap / np.where(norm > cap, norm, 1.0), 1.0)
+    return (last + disp * scale).reshape(n_ahead, -1)
+
+
+def _ar_horizon(frames, compiled, dt, shape):
+    """The foresight's predicted obstacle frames (FORESEE_STEPS, *shape) from the window
+    ``frames`` (n, 6 K) (:data:`FORESEE_ORDER`), or None where the prediction is not
+    finite. ``compiled``: the numba kernels, else their numpy references."""
+    order = min(FORESEE_ORDER, frames.shape[0] - FORESEE_MIN_FRAMES // 2)
+    step = FORESEE_MAX_SPEED * dt
+    kern = _predict_kernels() if compiled else None
+    fit = frames
+    points = frames.shape[1] // 3
+    if points > FORESEE_FIT_POINTS:  # the coefficients are shared: a few points fit them
+        pick = np.linspace(0, points - 1, FORESEE_FIT_POINTS).round().astype(np.int64)
+        fit = np.ascontiguousarray(frames.reshape(frames.shape[0], points, 3)[:, pick]
+                                   .reshape(frames.shape[0], -1))  # fmt: skip
+    if kern is not None:
+        coef = kern[0](fit, order, FORESEE_RIDGE)
+    else:
+        coef = _ar_fit_numpy(fit, order, FORESEE_RIDGE)
+    if kern is not None:
+        out = kern[1](frames, coef, FORESEE_STEPS, step)
+    else:
+        out = _ar_predict_numpy(frames, coef, FORESEE_STEPS, step)
+    if not np.all(np.isfinite(out)):
+        return None
+    return out.reshape((FORESEE_STEPS, *shape))
+
+
+@functools.cache
+def _predict_kernels():
+    """The compiled predictor of :meth:`ExactMethod._foresee` (numba backend only)."""
+    from .._kernels import load
+
+    mod = load("fastgeom_numba", "numba", "backend")
+    return mod.foresee_fit, mod.foresee_predict
 
 
 @functools.cache
