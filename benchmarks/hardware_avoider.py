@@ -14,7 +14,8 @@ timed with ``perf_counter_ns`` around their calls, beside ssik's seeded IK
 pose in the same loop. Last, the 1 kHz PyBullet replay's flange tracking of the paper
 experiment's exact commands with and without the stage (``validation.dynamic``).
 
-``--price N``: the price itself on the first N scenarios instead (:func:`price_row`):
+``--price N [--offset I]``: the price itself on N scenarios from scenario I (default
+0) instead (:func:`price_row`):
 exact with the task preview, without and with the stage: the negative-margin share,
 the samples outside the joint limits, with the stage the samples with a joint at a
 position limit (the stage clips a command beyond it: the flange then leaves the task's
@@ -167,7 +168,7 @@ def price_row(scenario, hardware_stage):
     }
 
 
-def _price(n):
+def _price(n, offset=0):
     from elbowroom.experiments.randomized import (
         DEFAULT_DT,
         DEFAULT_SAMPLES,
@@ -178,7 +179,7 @@ def _price(n):
     tot = {False: {}, True: {}}
     tracks = {False: [], True: []}
     samples = 0
-    for child in scenario_seed(0).spawn(n):
+    for child in scenario_seed(0).spawn(offset + n)[offset:]:
         rsc = random_scenario(child, DEFAULT_SAMPLES, DEFAULT_DT)
         samples += rsc.n_steps
         for hs in (False, True):
@@ -194,7 +195,7 @@ def _price(n):
               f" {t['at_limit']}, off the pose (> {1e3 * OFF_POSE:g} mm) {t['off_pose']},"
               f" tracking p90 {np.percentile(tr, 90):.2f} mm, max {tr.max():.2f} mm")  # fmt: skip
     d = 100 * (tot[True]["negative"] - tot[False]["negative"]) / samples
-    print(f"price over {n} scenarios ({samples} samples): {d:+.2f} pp")
+    print(f"price over scenarios {offset}-{offset + n - 1} ({samples} samples): {d:+.2f} pp")
 
 
 def _cost(scenario, passes):
@@ -248,9 +249,11 @@ def main(argv=None) -> int:
                     help="the hindsight bound of the price on N scenarios instead")  # fmt: skip
     ap.add_argument("--price", type=int, default=0, metavar="N",
                     help="the price: exact with and without the stage on N scenarios")  # fmt: skip
+    ap.add_argument("--offset", type=int, default=0, metavar="I",
+                    help="--price: start at scenario I (held-out sets)")  # fmt: skip
     args = ap.parse_args(argv)
     if args.price:
-        _price(args.price)
+        _price(args.price, args.offset)
         return 0
     from elbowroom import paper_experiment, run
     from elbowroom.experiments.randomized import (

@@ -443,3 +443,119 @@ def test_foresight_stays_inside_the_joint_limit_arc():
         free.append(m._foresee(ctx, 0.0, 0.0, 0.0, lim, within))
     assert free[0] != 0.0 and abs(free[0]) <= lim  # moves away
     assert free[1] == 0.0  # no room inside the joint-limit arc: the planned step
+
+
+# --------------------------------------------------------------- the foresight's predictor
+
+#: Rounding of the predictor's normal equations on these few exact sequences (their
+#: terms ~1e-2, the ridge 1e-9 of the mean diagonal; measured below ~1e-8).
+AR_TOL = 1e-6
+#: A sinusoid sampled 20 times a period, two whole periods in the window (so that the
+#: window's mean is the sinusoid's offset exactly).
+AR_SAMPLES_PER_PERIOD = 20
+AR_WINDOW = 40
+
+
+def _ar_backends():
+    """(name, fit, predict) of the numpy references and, with numba, the kernels."""
+    from elbowroom.control.exact import _ar_fit_numpy, _ar_predict_numpy
+
+    out = [("numpy", _ar_fit_numpy, _ar_predict_numpy)]
+    try:
+        from elbowroom._kernels import fastgeom_numba as fg
+    except ImportError:  # pragma: no cover - numba is a test dependency
+        return out
+    return [*out, ("numba", fg.foresee_fit, fg.foresee_predict)]
+
+
+def _sinusoids(n, start=0):
+    """Frames (n, 6) of two points whose coordinates are offsets plus sinusoids of one
+    frequency (amplitudes and phases differ), t = start .. start + n - 1 samples."""
+    w = 2.0 * np.pi / AR_SAMPLES_PER_PERIOD
+    t = np.arange(start, start + n, dtype=float)[:, None]
+    amp = np.array([0.1, 0.05, 0.2, 0.15, 0.0, 0.08])
+    phase = np.array([0.0, 1.0, 2.0, 0.5, 0.0, 3.0])
+    offset = np.array([0.5, -0.2, 0.9, 0.4, 0.3, 1.1])
+    return offset + amp * np.sin(w * t + phase)
+
+
+@pytest.mark.parametrize("backend", range(2))
+def test_ar_fit_of_one_frequency_is_its_recurrence(backend):
+    """A sinusoid of angular step w obeys y[t] = 2 cos(w) y[t-1] - y[t-2] (hand-computed):
+    AR(2) finds these coefficients, and the prediction continues the sinusoids."""
+    backends = _ar_backends()
+    if backend >= len(backends):
+        pytest.skip("numba not installed")
+    _, fit, predict = backends[backend]
+    frames = np.ascontiguousarray(_sinusoids(AR_WINDOW))
+    coef = fit(frames, 2, 1e-9, 1e-9)
+    w = 2.0 * np.pi / AR_SAMPLES_PER_PERIOD
+    assert coef == pytest.approx([2.0 * np.cos(w), -1.0], abs=AR_TOL)
+    ahead = predict(frames, coef, 12, np.inf)
+    assert ahead == pytest.approx(_sinusoids(12, AR_WINDOW), abs=AR_TOL)
+
+
+@pytest.mark.parametrize("backend", range(2))
+def test_ar_prediction_capped_at_the_hand_speed(backend):
+    """A point moving at 3 m/s along x (AR(2) (2, -1): a line continued exactly) is
+    predicted at most max_step * h away from its last position, along its line; a
+    standing one (nothing moves: the fit is zero) stays where it is."""
+    backends = _ar_backends()
+    if backend >= len(backends):
+        pytest.skip("numba not installed")
+    _, fit, predict = backends[backend]
+    dt = 0.05
+    t = np.arange(10, dtype=float)[:, None]
+    frames = np.hstack([np.array([0.1, 0.2, 0.3]) + t * np.array([3.0 * dt, 0.0, 0.0]),
+                        np.broadcast_to([0.4, 0.5, 0.6], (10, 3))])  # fmt: skip
+    frames = np.ascontiguousarray(frames)
+    ahead = predict(frames, np.array([2.0, -1.0]), 4, 2.0 * dt)
+    h = np.arange(1, 5, dtype=float)
+    assert ahead[:, 0] == pytest.approx(frames[-1, 0] + 2.0 * dt * h, abs=EXACT)
+    assert ahead[:, 1:3] == pytest.approx(np.broadcast_to(frames[-1, 1:3], (4, 2)), abs=EXACT)
+    still = np.ascontiguousarray(np.broadcast_to([0.4, 0.5, 0.6], (12, 3)))
+    coef = fit(still, 4, 1e-9, 1e-9)
+    assert np.all(coef == 0.0)
+    held = np.broadcast_to(still[-1], (3, 3))  # (to the rounding of the window's mean)
+    assert predict(still, coef, 3, 0.1) == pytest.approx(held, abs=EXACT)
+
+
+def test_ar_kernels_match_their_numpy_references():
+    """The compiled fit and prediction against the numpy references on seeded random
+    oscillations of 4 segments (24 coordinates), every window length the foresight uses."""
+    backends = _ar_backends()
+    if len(backends) < 2:
+        pytest.skip("numba not installed")
+    (_, fit0, pred0), (_, fit1, pred1) = backends
+    rng = np.random.default_rng(7)
+    t = np.arange(80, dtype=float)[:, None] * 0.05
+    period, phase = rng.uniform(1, 3, 24), rng.uniform(0, 6, 24)
+    frames = rng.uniform(-1, 1, 24) + 0.2 * np.sin(2 * np.pi * t / period + phase)
+    for n in (8, 20, 80):
+        f = np.ascontiguousarray(frames[-n:])
+        order = min(14, n - 4)
+        c0, c1 = fit0(f, order, 1e-9, 1e-9), fit1(f, order, 1e-9, 1e-9)
+        # (ill-conditioned coefficients differ more than the predictions they make)
+        assert pred1(f, c1, 12, 0.1) == pytest.approx(pred0(f, c0, 12, 0.1), abs=AR_TOL)
+
+
+def test_predictor_window_fills_and_restarts_on_a_new_element_count():
+    """The foresight's window: None until FORESEE_MIN_FRAMES frames, then the filled rows
+    oldest first (at most FORESEE_WINDOW); another element count starts it again."""
+    from elbowroom.control.exact import FORESEE_MIN_FRAMES, FORESEE_WINDOW
+
+    m = _exact_method(True)
+    one = np.zeros((1, 2, 3))
+    for i in range(FORESEE_MIN_FRAMES - 1):
+        assert m._remember_frame(one + i) is None
+    rows = m._remember_frame(one + FORESEE_MIN_FRAMES - 1)
+    assert rows.shape == (FORESEE_MIN_FRAMES, 6)
+    assert rows[:, 0].tolist() == list(range(FORESEE_MIN_FRAMES))
+    for i in range(FORESEE_MIN_FRAMES, FORESEE_WINDOW + 5):
+        rows = m._remember_frame(one + i)
+    assert rows.shape == (FORESEE_WINDOW, 6) and rows[-1, 0] == FORESEE_WINDOW + 4
+    assert rows[0, 0] == 5
+    assert m._remember_frame(np.zeros((2, 2, 3))) is None  # two elements: a new window
+    assert m._remember_frame(np.zeros((0, 2, 3))) is None  # none: nothing to predict
+    m.reset()
+    assert m._frames is None and m._n_frames == 0

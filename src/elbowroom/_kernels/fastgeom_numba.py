@@ -347,13 +347,14 @@ def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_
 
 
 @_jit
-def foresee_fit(frames, order, ridge):
+def foresee_fit(frames, order, ridge, still):
     """AR coefficients (order,) shared by every coordinate of ``frames`` (n, N), oldest
     first (``ExactMethod._foresee``; numpy reference ``control.exact._ar_fit_numpy``).
 
     Least squares of y[t] ~ sum_i c_i y[t-1-i] over t = order .. n-1, y the
     coordinates minus their window means, through the normal equations with ``ridge``
-    times their mean diagonal added (Cholesky). All zero where the window does not move.
+    times their mean diagonal added (Cholesky). All zero where the coordinates' rms
+    motion about their means is at most ``still`` (m): a window that does not move.
     """
     n, n_x = frames.shape
     p = order
@@ -395,7 +396,7 @@ def foresee_fit(frames, order, ridge):
     for i in range(p):
         diag += g[i, i]
     coef = np.zeros(p)
-    if not diag > 0.0:
+    if not diag > p * (n - p) * n_x * still * still:
         return coef
     lam = ridge * diag / p
     for i in range(p):

@@ -152,6 +152,10 @@ FORESEE_FIT_POINTS = 8
 #: them solvable where the window barely moves (a standing person), far below the
 #: fit's own terms.
 FORESEE_RIDGE = 1e-9
+#: A window whose coordinates move less than this about their means (rms, m) stands
+#: still: no fit (zero coefficients, the prediction holds the elements where they are),
+#: rather than a fit to the rounding of their means.
+FORESEE_STILL = 1e-9
 #: A predicted point moves at most this fast from its last position (m/s): ISO 13855's
 #: hand and arm approach speed (the scenarios' largest hand speed), so that a poor fit
 #: never predicts a person faster than a person moves.
@@ -799,7 +803,7 @@ def _component_bounds(arcs, alpha):
     return alpha + (lo - x), alpha + (hi - x)
 
 
-def _ar_fit_numpy(frames, order, ridge):
+def _ar_fit_numpy(frames, order, ridge, still):
     """Reference of :func:`elbowroom._kernels.fastgeom_numba.foresee_fit`: the AR
     coefficients (order,) shared by the de-meaned coordinates of ``frames`` (n, N)."""
     y = frames - frames.mean(axis=0)
@@ -808,7 +812,7 @@ def _ar_fit_numpy(frames, order, ridge):
     a = lags.reshape(order, -1)
     g = a @ a.T
     diag = float(np.trace(g))
-    if not diag > 0.0:
+    if not diag > a.size * still * still:
         return np.zeros(order)
     g[np.diag_indices(order)] += ridge * diag / order
     try:
@@ -853,9 +857,9 @@ def _ar_horizon(frames, compiled, dt, shape):
         fit = np.ascontiguousarray(frames.reshape(frames.shape[0], points, 3)[:, pick]
                                    .reshape(frames.shape[0], -1))  # fmt: skip
     if kern is not None:
-        coef = kern[0](fit, order, FORESEE_RIDGE)
+        coef = kern[0](fit, order, FORESEE_RIDGE, FORESEE_STILL)
     else:
-        coef = _ar_fit_numpy(fit, order, FORESEE_RIDGE)
+        coef = _ar_fit_numpy(fit, order, FORESEE_RIDGE, FORESEE_STILL)
     if kern is not None:
         out = kern[1](frames, coef, FORESEE_STEPS, step)
     else:
