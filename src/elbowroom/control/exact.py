@@ -25,10 +25,12 @@ within the arm-angle acceleration the joint acceleration limits allow, brakes be
 the ends of its arc and leaves a closing end early enough to move at its speed
 (:meth:`ExactMethod._plan_step`); the escape's stop on re-entry is then a braking.
 Where the planned step is predicted to meet an obstacle within FORESEE_STEPS samples
-(each element extrapolated from its observed velocity and acceleration), the step of
-the jerk-limited candidate motion with the fewest predicted negative margins inside the
-elbow's joint-limit arc is taken instead (:meth:`ExactMethod._foresee`, flag
-``"foreseen"``).
+(each element predicted by a linear (autoregressive) model fitted to its last
+FORESEE_WINDOW frames, at most FORESEE_MAX_SPEED fast), the step of the jerk-limited
+candidate motion with the fewest predicted negative margins inside the elbow's
+joint-limit arc is taken instead (:meth:`ExactMethod._foresee`, flag ``"foreseen"``).
+The candidates hold an acceleration or brake to a stop at one of FORESEE_TARGETS arm
+angles spread over the reachable part of that arc.
 """
 
 from __future__ import annotations
@@ -113,7 +115,8 @@ ARC_END_JUMP = 3.0
 #: both: 8: 8.49 %, 12: 8.53 %, 16: 8.75 %, 20: 9.16 % (differences below ~0.3 pp are
 #: noise). Scenarios 200-399: 13.09 % without, 12.47 % with it (without the stage
 #: 11.09 %). The task's preview poses as the horizon's flanges instead of the current
-#: one: 8.75 % on 0-199 (not kept).
+#: one: 8.75 % on 0-199 (not kept). (These with the quadratic extrapolation and the
+#: FORESEE_GAINS candidates alone; the predictor and the stop candidates below.)
 FORESEE_STEPS = 12
 #: The foresight's candidate motions: ramp the arm-angle acceleration to these shares of
 #: the planned one (ACCEL_PLAN_FRACTION's) and hold it (the rate within its bound).
@@ -449,14 +452,21 @@ class ExactMethod(ArmAngleMethod):
         r"""The first step of the arm-angle motion with the fewest predicted negative
         margins over the next FORESEE_STEPS samples (``plan_acceleration`` only).
 
-        Each obstacle element is extrapolated from its last three frames (observed
-        velocity and acceleration, :math:`p_h = p + h\,\Delta p + \tfrac12 h^2
-        \Delta^2 p` at sample :math:`h` ahead: causal, nothing but past observations).
-        The planned ``step`` held for the horizon is kept if none of its predicted
-        margins is negative. Otherwise candidate motions are scored: the arm-angle
-        acceleration ramps from the last one to each of FORESEE_GAINS times the planned
-        acceleration by at most FORESEE_JERK_FRACTION of the jerk the joints allow per
-        sample, the step within ``lim``; a candidate that leaves ``within`` (the
+        The obstacle elements are predicted from past observations only (causal): from
+        FORESEE_MIN_FRAMES frames on by the AR(FORESEE_ORDER) model fitted to the last
+        FORESEE_WINDOW frames (:func:`_ar_horizon`: coefficients shared by every
+        coordinate, each point at most FORESEE_MAX_SPEED from its last position), before
+        that (or where that prediction is not finite) extrapolated from the last three
+        frames (:math:`p_h = p + h\,\Delta p + \tfrac12 h^2 \Delta^2 p` at sample
+        :math:`h` ahead). The planned ``step`` held for the horizon is kept if none of its
+        predicted margins is negative. Otherwise candidate motions are scored: the
+        arm-angle acceleration ramps from the last one to each of FORESEE_GAINS times the
+        planned acceleration by at most FORESEE_JERK_FRACTION of the jerk the joints allow
+        per sample, the step within ``lim``; or, for FORESEE_TARGETS arm angles spread
+        over the part of ``within`` reachable at ``lim`` in the horizon (TARGET_INSET
+        inside its ends), the step that brakes to a stop there with the planned
+        acceleration (:func:`_brake_step`), under the same acceleration and jerk bounds.
+        A candidate that leaves ``within`` (the
         joint-limit arc the elbow is in, unwrapped bounds) or an unreachable arm angle
         is out. The key is (negative samples, -worst margin), at the current target
         pose; ties keep ``step``.
