@@ -559,3 +559,35 @@ def test_predictor_window_fills_and_restarts_on_a_new_element_count():
     assert m._remember_frame(np.zeros((0, 2, 3))) is None  # none: nothing to predict
     m.reset()
     assert m._frames is None and m._n_frames == 0
+
+
+#: The foresight's step on the numpy backend against the compiled one: the same IK and
+#: margins, the predictor's references to their rounding (AR_TOL on the predictions,
+#: m; a step is a clip or a brake of these, rad).
+BACKEND_STEP_TOL = 1e-9
+
+
+def test_foresight_numpy_path_takes_the_compiled_step(monkeypatch):
+    """An obstacle closing on the elbow at constant speed, observed for 12 frames (the AR
+    predictor runs): the foresight's step on the numpy backend (Python scoring loop,
+    numpy fit) equals the compiled one, and it moves the elbow (a candidate wins)."""
+    import elbowroom.control.exact as exact
+
+    flange = ROBOT._flange(POSE)
+    q0 = ROBOT.ik(POSE, 0.0).q
+    ps, pe, pw, _ = ROBOT.key_points(q0)
+    n = np.cross(pe - ps, pw - pe)
+    n /= np.linalg.norm(n)
+    frames = [(pe + (0.60 - 0.04 * i) * n)[None, None].repeat(2, axis=1) for i in range(12)]
+    real = exact._fastgeom.get_backend
+    steps = []
+    for backend in ("numba", "numpy"):
+        monkeypatch.setattr(exact._fastgeom, "get_backend", lambda name, b=backend: real(b))
+        m = _exact_method(True)
+        for f in frames[:-1]:
+            m._remember_frame(f)
+        m._prev_segs3, m._prev_segs2, m._last_step = frames[-3], frames[-2], 0.0
+        ctx = StepContext(POSE, flange, frames[-1], False, None, None, [])
+        steps.append(m._foresee(ctx, 0.0, 0.0, 0.0, 0.05, (-np.inf, np.inf)))
+    assert steps[0] != 0.0
+    assert steps[1] == pytest.approx(steps[0], abs=BACKEND_STEP_TOL)
