@@ -591,3 +591,27 @@ def test_foresight_numpy_path_takes_the_compiled_step(monkeypatch):
         steps.append(m._foresee(ctx, 0.0, 0.0, 0.0, 0.05, (-np.inf, np.inf)))
     assert steps[0] != 0.0
     assert steps[1] == pytest.approx(steps[0], abs=BACKEND_STEP_TOL)
+
+
+def test_stop_candidates_brake_to_their_targets():
+    """The stop-at-target candidates (compiled): at its target at rest, nothing moves; a
+    target 0.3 rad away is approached with step changes within dv (their changes within
+    dj), steps within lim, and reached at rest within 40 samples (0.3 rad at dv = 0.004
+    rad needs ~2 sqrt(0.3 / 0.004) = 17.3 samples), overshooting by at most 0.02 rad.
+    (The brake ignores the jerk bound: with dj = dv / 2 it overshoots by ~0.1 rad and
+    circles the target; the arm angle's dj / dv is ~0.4-0.7 on the iiwa at 50 ms.)"""
+    pytest.importorskip("numba")
+    from elbowroom._kernels.fastgeom_numba import foresee_stops
+
+    lim, dv, dj, n_h = 0.05, 0.004, 0.004, 40
+    still = foresee_stops(0.2, 0.0, 0.0, np.array([0.2]), lim, dv, dj, n_h)
+    assert np.all(still == 0.0)
+    steps = foresee_stops(0.2, 0.0, 0.0, np.array([0.5, -0.1]), lim, dv, dj, n_h)
+    for row, goal in zip(steps, (0.5, -0.1), strict=True):
+        accel = np.diff(np.concatenate([[0.0], row]))
+        assert np.all(np.abs(row) <= lim)
+        assert np.all(np.abs(accel) <= dv * (1 + EXACT))
+        assert np.all(np.abs(np.diff(np.concatenate([[0.0], accel]))) <= dj * (1 + EXACT))
+        path = 0.2 + np.cumsum(row)
+        assert path[-1] == pytest.approx(goal, abs=1e-3) and abs(row[-1]) < 1e-3
+        assert np.all((path - 0.2) * np.sign(goal - 0.2) <= abs(goal - 0.2) + 0.02)  # overshoot

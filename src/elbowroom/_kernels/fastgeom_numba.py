@@ -30,6 +30,7 @@ kernel                      reference
 :func:`rotation_to_clear`   :func:`elbowroom.control.algorithm1.rotation_to_clear`
 :func:`algorithm1`          :func:`elbowroom.control.algorithm1.algorithm1`
 :func:`foresee_scores`     the scoring loop of ``ExactMethod._foresee``
+:func:`foresee_stops`      the foresight's stop-at-target candidates
 :func:`foresee_fit`        the foresight's shared AR coefficients (its predictor)
 :func:`foresee_predict`    the foresight's obstacle prediction from them
 ==========================  ==================================================
@@ -344,6 +345,30 @@ def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_
             neg[c] = count
             key[c] = -worst
     return neg, key
+
+
+@_jit
+def foresee_stops(alpha0, step0, accel0, targets, lim, dv, dj, n_h):
+    """Step sequences (C, n_h) braking to a stop at each of ``targets`` (C,) from the arm
+    angle ``alpha0`` moving ``step0`` per sample with the step change ``accel0``: the step
+    that stops within the distance left (``control.exact._brake_step`` of ``dv``), the
+    change of the step within ``dv``, its change within ``dj``, the step within ``lim``
+    (``ExactMethod._foresee``'s Python ``stop_at``: the same operations in its order)."""
+    out = np.empty((targets.size, n_h))
+    for c in range(targets.size):
+        p = alpha0
+        s = step0
+        a = accel0
+        x = targets[c]
+        for h in range(n_h):
+            d = x - p
+            b = dv * (math.sqrt(2.0 * abs(d) / dv + 0.25) - 0.5)
+            want = math.copysign(min(lim, b), d)
+            a = min(max(min(max(want - s, -dv), dv), a - dj), a + dj)
+            s = min(max(s + a, -lim), lim)
+            p += s
+            out[c, h] = s
+    return out
 
 
 @_jit

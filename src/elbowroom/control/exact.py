@@ -149,8 +149,11 @@ FORESEE_ORDER = 14
 FORESEE_WINDOW = 80
 FORESEE_MIN_FRAMES = 8
 #: The fit uses at most this many of the elements' end points (spread over them; the
-#: coefficients are shared, and the fit's cost grows with the points): 4 segments whole.
-FORESEE_FIT_POINTS = 8
+#: coefficients are shared, and the fit's cost grows with the points). Measured, exact
+#: with preview and the stage, share of negative margins on scenarios 0-199 / 200-399:
+#: 8 points 7.99 / 11.71 %, 4 points 8.01 / 11.71 % (samples at a joint limit 516 / 971
+#: and 445 / 1149) at half the fit's cost with 4 segments.
+FORESEE_FIT_POINTS = 4
 #: Ridge of the predictor's normal equations, relative to their mean diagonal: keeps
 #: them solvable where the window barely moves (a standing person), far below the
 #: fit's own terms.
@@ -576,10 +579,15 @@ class ExactMethod(ArmAngleMethod):
         reach = FORESEE_STEPS * lim
         t_lo = max(alpha_prev - reach, lo_j + TARGET_INSET)
         t_hi = min(alpha_prev + reach, hi_j - TARGET_INSET)
-        stops = []
         if t_lo <= t_hi:
-            stops = [stop_at(x) for x in np.linspace(t_lo, t_hi, FORESEE_TARGETS).tolist()]
-        cands += stops
+            targets = np.linspace(t_lo, t_hi, FORESEE_TARGETS)
+            if scores is None:
+                cands += [stop_at(x) for x in targets.tolist()]
+            else:  # the same loop compiled (fastgeom_numba.foresee_stops)
+                stops = _predict_kernels()[2](float(alpha_prev), float(prev_step), float(a0),
+                                              targets, float(lim), float(dv), float(dj),
+                                              FORESEE_STEPS)  # fmt: skip
+                cands += stops.tolist()
         keys = [score(c) for c in cands] if scores is None else scores(cands)
         for steps, key in zip(cands, keys, strict=True):
             if key < best_key:
@@ -881,11 +889,12 @@ def _ar_horizon(frames, compiled, dt, shape):
 
 @functools.cache
 def _predict_kernels():
-    """The compiled predictor of :meth:`ExactMethod._foresee` (numba backend only)."""
+    """The compiled predictor and stop candidates of :meth:`ExactMethod._foresee` (numba
+    backend only)."""
     from .._kernels import load
 
     mod = load("fastgeom_numba", "numba", "backend")
-    return mod.foresee_fit, mod.foresee_predict
+    return mod.foresee_fit, mod.foresee_predict, mod.foresee_stops
 
 
 @functools.cache
