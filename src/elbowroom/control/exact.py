@@ -869,11 +869,9 @@ def _ar_horizon(frames, compiled, dt, shape):
     step = FORESEE_MAX_SPEED * dt
     kern = _predict_kernels() if compiled else None
     fit = frames
-    points = frames.shape[1] // 3
-    if points > FORESEE_FIT_POINTS:  # the coefficients are shared: a few points fit them
-        pick = np.linspace(0, points - 1, FORESEE_FIT_POINTS).round().astype(np.int64)
-        fit = np.ascontiguousarray(frames.reshape(frames.shape[0], points, 3)[:, pick]
-                                   .reshape(frames.shape[0], -1))  # fmt: skip
+    cols = _fit_columns(frames.shape[1] // 3)
+    if cols is not None:  # the coefficients are shared: a few points fit them
+        fit = frames[:, cols]
     if kern is not None:
         coef = kern[0](fit, order, FORESEE_RIDGE, FORESEE_STILL)
     else:
@@ -882,9 +880,19 @@ def _ar_horizon(frames, compiled, dt, shape):
         out = kern[1](frames, coef, FORESEE_STEPS, step)
     else:
         out = _ar_predict_numpy(frames, coef, FORESEE_STEPS, step)
-    if not np.all(np.isfinite(out)):
+    if not math.isfinite(float(out.sum())):  # (a sum is finite only if every term is)
         return None
     return out.reshape((FORESEE_STEPS, *shape))
+
+
+@functools.cache
+def _fit_columns(points: int):
+    """The coordinates (int array) of the FORESEE_FIT_POINTS end points spread over
+    ``points`` that the predictor's fit uses, or None where it uses them all."""
+    if points <= FORESEE_FIT_POINTS:
+        return None
+    pick = np.linspace(0, points - 1, FORESEE_FIT_POINTS).round().astype(np.int64)
+    return (3 * pick[:, None] + np.arange(3)).ravel()
 
 
 @functools.cache
