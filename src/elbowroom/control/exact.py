@@ -144,7 +144,10 @@ FORESEE_TARGETS = 9
 #: 34 mm, AR(10)/60 22 mm. Share of negative margins, exact with preview and the stage,
 #: scenarios 0-99: quadratic 9.05 %, AR(6)/40 8.96 %, AR(10)/60 8.80 %, AR(14)/80
 #: 8.69 %; with the true future instead of any prediction 8.47 % (without the stage
-#: 8.15 %).
+#: 8.15 %). As here (benchmarks/hardware_avoider.py --price 200 [--offset 200]):
+#: scenarios 0-199 8.01 % (without the stage 7.67 %, +0.33 points; the quadratic
+#: extrapolation with the FORESEE_GAINS candidates alone 8.53 %), 200-399 11.71 %
+#: (11.09 %, +0.62; before 12.47 %).
 FORESEE_ORDER = 14
 FORESEE_WINDOW = 80
 FORESEE_MIN_FRAMES = 8
