@@ -147,7 +147,7 @@ FORESEE_TARGETS = 9
 #: 8.15 %). As here (benchmarks/hardware_avoider.py --price 200 [--offset 200]):
 #: scenarios 0-199 8.01 % (without the stage 7.67 %, +0.33 points; the quadratic
 #: extrapolation with the FORESEE_GAINS candidates alone 8.53 %), 200-399 11.71 %
-#: (11.09 %, +0.62; before 12.47 %).
+#: (11.09 %, +0.62; before 12.47 %), 0-999 9.25 % (8.69 %, +0.56; before 9.85 %).
 FORESEE_ORDER = 14
 FORESEE_WINDOW = 80
 FORESEE_MIN_FRAMES = 8
