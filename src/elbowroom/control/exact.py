@@ -968,6 +968,24 @@ def _predict_kernels():
     return mod.foresee_fit, mod.foresee_predict, mod.foresee_stops
 
 
+def warm_foresight() -> None:
+    """Compile (or load) the foresight's predictor and stop candidates with the argument
+    types :meth:`ExactMethod._foresee` passes (numba backend only; a no-op otherwise).
+    The warm-up's synthetic run changes its element count too often for the predictor's
+    window to fill, so :func:`~elbowroom.control.warmup.warm_up` calls this."""
+    if _fastgeom.get_backend("auto").name != "numba":
+        return
+    n = FORESEE_MIN_FRAMES + FORESEE_ORDER
+    t = np.arange(n, dtype=float)[:, None]
+    # One segment (the fit takes every point) and four (the fit takes FORESEE_FIT_POINTS
+    # of them: a fancy-indexed copy, another array layout for numba).
+    for k in (1, 4):
+        frames = np.sin(0.1 * t + np.arange(6.0 * k)) * 0.2  # k segments moving: (n, 6 k)
+        _ar_horizon(frames, True, 0.05, (k, 2, 3))
+    targets = np.linspace(-0.1, 0.1, FORESEE_TARGETS)
+    _predict_kernels()[2](0.0, 0.01, 0.0, targets, 0.02, 1e-3, 1e-4, FORESEE_STEPS)
+
+
 @functools.cache
 def _foresee_kernel():
     """The compiled scoring loop of :meth:`ExactMethod._foresee` (numba backend only)."""

@@ -14,7 +14,10 @@ up again when the method changes):
   makes the current arm angle infeasible), the configurations report;
 * the preview check (poses passing near a wrist singularity, with a preview: the
   batch IK and the backward recursion);
-* the speed guard (a pose jump that must be limited), an unreachable pose (the hold).
+* the speed guard (a pose jump that must be limited), an unreachable pose (the hold);
+* the exact method's foresight: its predictor and stop candidates are called directly
+  (:func:`~elbowroom.control.exact.warm_foresight`; the synthetic run changes its
+  element count too often for the predictor's window to fill).
 
 The twin's results are discarded; the avoider itself is untouched. Afterwards the
 first step of a run costs what any step costs (``benchmarks``: "first step").
@@ -100,4 +103,8 @@ def warm_up(avoider) -> float:
     twin._fast = avoider._fast
     twin.reset()
     _run(twin, robot)
+    if avoider.method == "exact":
+        from .exact import warm_foresight
+
+        warm_foresight()
     return time.perf_counter() - t0
