@@ -615,3 +615,42 @@ def test_stop_candidates_brake_to_their_targets():
         path = 0.2 + np.cumsum(row)
         assert path[-1] == pytest.approx(goal, abs=1e-3) and abs(row[-1]) < 1e-3
         assert np.all((path - 0.2) * np.sign(goal - 0.2) <= abs(goal - 0.2) + 0.02)  # overshoot
+
+
+def test_foresee_scores_stop_rows_that_cannot_win():
+    # The scoring kernel with a best key to beat chooses the row, with its key, that the
+    # full scores choose (the caller's rule: the smaller (count, -worst) tuple, ties keep
+    # the earlier); rows stopped early get (H + 1, inf) and could not have won.
+    fg = pytest.importorskip("elbowroom._kernels.fastgeom_numba", reason="numba not installed")
+    kern = fg.foresee_scores
+    sc = paper_experiment()
+    robot, sv = sc.robot, sc.safety
+    rng = np.random.default_rng(7)
+    h = 12
+    stopped_any = False
+    for k in range(0, 900, 45):
+        alpha0 = float(robot.arm_angle(robot.ik(sc.poses[k], 0.0, sc.config).q))
+        steps = rng.uniform(-0.03, 0.03, (9, h))
+        horizon = np.ascontiguousarray(sc.obstacles[k : k + h])
+        radius = np.zeros(horizon.shape[1])
+        args = (robot.geometry, np.ascontiguousarray(sc.poses[k]), int(sc.config), alpha0,
+                steps, horizon, radius, sv.r_min, sv.r_max, -4.0, 4.0)  # fmt: skip
+        full = list(zip(*(x.tolist() for x in kern(*args, h + 1, np.inf)), strict=True))
+        best0 = (int(rng.integers(0, 4)), float(rng.uniform(-0.2, 0.2)))
+        cut = list(zip(*(x.tolist() for x in kern(*args, *best0)), strict=True))
+
+        def choose(keys, best=best0):
+            pick = None
+            for i, key in enumerate(keys):
+                if key < best:
+                    pick, best = i, key
+            return pick, best
+
+        assert choose(cut) == choose(full)
+        best = best0
+        for f, c in zip(full, cut, strict=True):
+            if c != f:
+                assert c == (h + 1, np.inf) and f[0] > best[0]
+                stopped_any = True
+            best = min(best, f)
+    assert stopped_any  # the early stop was exercised

@@ -309,13 +309,22 @@ def margins(geom, q, segs, radius, r_min, r_max):
 
 
 @_jit
-def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi):
+def foresee_scores(
+    geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi, best_neg, best_key
+):
     """Scores of candidate arm-angle step sequences (``ExactMethod._foresee``).
 
     Row c of ``steps`` (C, H) is summed from ``alpha0``; at sample h the margin of the
     obstacles ``horizon[h]`` (H, K, 2, 3) at the IK of ``rows`` there is taken. Returns
     the negative margins counted (C,) and minus the worst margin (C,); H + 1 and inf
     where an angle leaves [lo, hi] or is unreachable (the same key as the Python loop).
+
+    (``best_neg``, ``best_key``) is the best key so far (the caller's, before row 0);
+    rows are taken in order and the best is kept as the caller keeps it (the smaller
+    tuple wins, ties keep the earlier). A row whose count already exceeds the best
+    count cannot win: it stops there and gets H + 1 and inf. So the row the caller
+    chooses, and its key, are those of the full computation; pass H + 1 and inf to
+    score every row in full.
     """
     n_c, n_h = steps.shape
     neg = np.zeros(n_c, np.int64)
@@ -337,6 +346,9 @@ def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_
             m, _ = margins(geom, q, horizon[h], radius, r_min, r_max)
             if m < 0.0:
                 count += 1
+                if count > best_neg:  # cannot win: its count only grows
+                    bad = True
+                    break
             worst = min(worst, m)
         if bad:
             neg[c] = n_h + 1
@@ -344,6 +356,8 @@ def foresee_scores(geom, rows, config, alpha0, steps, horizon, radius, r_min, r_
         else:
             neg[c] = count
             key[c] = -worst
+            if count < best_neg or (count == best_neg and -worst < best_key):
+                best_neg, best_key = count, -worst
     return neg, key
 
 

@@ -567,10 +567,12 @@ class ExactMethod(ArmAngleMethod):
             rad = np.zeros(segs.shape[0]) if radius is None else np.asarray(radius, float)
             hz = np.ascontiguousarray(horizon)
 
-            def scores(cands):
+            def scores(cands, best=(FORESEE_STEPS + 1, math.inf)):
+                # ``best``: the key to beat; rows that cannot beat it stop early (their
+                # key is then (H + 1, inf): the same choice as the full scores).
                 neg, key = kern(geom, rows, int(cfg), float(alpha_prev), np.asarray(cands),
                                 hz, rad, float(sv.r_min), float(sv.r_max), float(lo_j),
-                                float(hi_j))  # fmt: skip
+                                float(hi_j), int(best[0]), float(best[1]))  # fmt: skip
                 return list(zip(neg.tolist(), key.tolist(), strict=True))
         else:
             scores = None
@@ -636,7 +638,7 @@ class ExactMethod(ArmAngleMethod):
                                               targets, float(lim), float(dv), float(dj),
                                               FORESEE_STEPS)  # fmt: skip
                 cands += stops.tolist()
-        keys = [score(c) for c in cands] if scores is None else scores(cands)
+        keys = [score(c) for c in cands] if scores is None else scores(cands, best_key)
         for steps, key in zip(cands, keys, strict=True):
             if key < best_key:
                 best, best_key = steps[0], key
