@@ -650,7 +650,7 @@ def test_foresee_scores_stop_rows_that_cannot_win():
         best = best0
         for f, c in zip(full, cut, strict=True):
             if c != f:
-                assert c == (h + 1, np.inf) and f[0] > best[0]
+                assert c == (h + 1, np.inf) and not f < best
                 stopped_any = True
             best = min(best, f)
     assert stopped_any  # the early stop was exercised

@@ -322,9 +322,10 @@ def foresee_scores(
     (``best_neg``, ``best_key``) is the best key so far (the caller's, before row 0);
     rows are taken in order and the best is kept as the caller keeps it (the smaller
     tuple wins, ties keep the earlier). A row whose count already exceeds the best
-    count cannot win: it stops there and gets H + 1 and inf. So the row the caller
-    chooses, and its key, are those of the full computation; pass H + 1 and inf to
-    score every row in full.
+    count, or equals it with a worst margin already no better, cannot win (its count
+    only grows, its worst margin only falls): it stops there and gets H + 1 and inf. So
+    the row the caller chooses, and its key, are those of the full computation; pass
+    H + 1 and inf to score every row in full.
     """
     n_c, n_h = steps.shape
     neg = np.zeros(n_c, np.int64)
@@ -346,10 +347,11 @@ def foresee_scores(
             m, _ = margins(geom, q, horizon[h], radius, r_min, r_max)
             if m < 0.0:
                 count += 1
-                if count > best_neg:  # cannot win: its count only grows
-                    bad = True
-                    break
             worst = min(worst, m)
+            # Cannot win: its count only grows and its worst margin only falls.
+            if count > best_neg or (count == best_neg and -worst >= best_key):
+                bad = True
+                break
         if bad:
             neg[c] = n_h + 1
             key[c] = np.inf
