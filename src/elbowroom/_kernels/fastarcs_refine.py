@@ -266,27 +266,16 @@ def element_flags(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partne
     Returns ``(status, flags)``: status as :func:`clearance`'s; ``flags`` (K,) int64,
     1 empty, 2 full circle, 0 neither (``feasible``'s element flags).
     """
-    n_elem = segs.shape[0]
-    flags = np.zeros(n_elem, dtype=np.int64)
-    if not finite(segs) or not finite(partner):
-        return BAD_OBSTACLE, flags
-    ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
-    if not ok:
-        return UNREACHABLE, flags
-    cells = np.empty((16, 2), dtype=np.int64)
-    size = COARSE_BITS + SPLIT_BITS * levels + 3
-    st_i = np.empty((size, 3), dtype=np.int64)
-    st_ab = np.empty((2, size, 6))
-    for k in range(n_elem):
-        cells, n, any_bad = _refine(
-            el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
-            r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], STOP_BOTH,
-        )  # fmt: skip
-        if n == 0:
+    status, found, bad = _per_element(
+        geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, STOP_BOTH
+    )
+    flags = np.zeros(segs.shape[0], dtype=np.int64)
+    for k in range(segs.shape[0]):
+        if status == 0 and not found[k]:
             flags[k] = 1
-        elif not any_bad:
+        elif status == 0 and not bad[k]:
             flags[k] = 2
-    return 0, flags
+    return status, flags
 
 
 @_jit
@@ -299,13 +288,27 @@ def element_tests(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partne
     Returns ``(status, out)``: status as :func:`clearance`'s; ``out`` (K,) bool, the
     answer per element (``element_flags == 1``, resp. ``element_flags != 2``).
     """
+    status, found, bad = _per_element(
+        geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, stop
+    )
+    if status != 0:
+        return status, np.zeros(segs.shape[0], dtype=np.bool_)
+    return 0, ~found if stop == STOP_GOOD else bad
+
+
+@_jit
+def _per_element(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner, stop):
+    """Each element's :func:`_refine` on its own, stopped by ``stop``: ``(status, found,
+    bad)``, status as :func:`clearance`'s, ``found`` (K,) whether a feasible cell was
+    found, ``bad`` (K,) whether an infeasible one was (all False unless status is 0)."""
     n_elem = segs.shape[0]
-    out = np.zeros(n_elem, dtype=np.bool_)
+    found = np.zeros(n_elem, dtype=np.bool_)
+    bad = np.zeros(n_elem, dtype=np.bool_)
     if not finite(segs) or not finite(partner):
-        return BAD_OBSTACLE, out
+        return BAD_OBSTACLE, found, bad
     ok, el, lips, masks, ew, l1, l2 = _table(geom, f, segs, partner, l_phi)
     if not ok:
-        return UNREACHABLE, out
+        return UNREACHABLE, found, bad
     cells = np.empty((16, 2), dtype=np.int64)
     size = COARSE_BITS + SPLIT_BITS * levels + 3
     st_i = np.empty((size, 3), dtype=np.int64)
@@ -315,8 +318,9 @@ def element_tests(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partne
             el, k, lips[k], lips[n_elem + k], masks[k], ew, l1, l2, r_min + seg_radius[k],
             r_max + seg_radius[k], levels, cells, st_i, st_ab[0], st_ab[1], stop,
         )  # fmt: skip
-        out[k] = n == 0 if stop == STOP_GOOD else any_bad
-    return 0, out
+        found[k] = n > 0
+        bad[k] = any_bad
+    return 0, found, bad
 
 
 @_jit
