@@ -977,7 +977,7 @@ def warm_foresight() -> None:
     window to fill, so :func:`~elbowroom.control.warmup.warm_up` calls this."""
     if _fastgeom.get_backend("auto").name != "numba":
         return
-    n = FORESEE_MIN_FRAMES + FORESEE_ORDER
+    n = FORESEE_WINDOW
     t = np.arange(n, dtype=float)[:, None]
     # One segment (the fit takes every point) and four (the fit takes FORESEE_FIT_POINTS
     # of them: a fancy-indexed copy, another array layout for numba).
