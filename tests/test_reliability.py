@@ -571,14 +571,18 @@ def test_atomic_writers_leave_no_partial_file(tmp_path, monkeypatch):
         (
             "robot",
             "lengths = [1e6, 1e6, 1e6, 1e6]",
-            r"robot\.lengths: lengths must be at most 10 m",
+            r"robot\.lengths: index 0 \(d_bs\): must be at most 10 m",
         ),
         (
             "robot",
             "max_speed = [1e-300, 1, 1, 1, 1, 1, 1]",
-            r"robot\.max_speed: joint 1: must be in",
+            r"robot\.max_speed: speed limit of joint 1 must be in",
         ),
-        ("robot", "max_speed = [1, 1, 1, 1, 1, 1, 1e6]", r"robot\.max_speed: joint 7: must be in"),
+        (
+            "robot",
+            "max_speed = [1, 1, 1, 1, 1, 1, 1e6]",
+            r"robot\.max_speed: speed limit of joint 7 must be in",
+        ),
         ("task", "rides = 1e300", r"task\.rides: at most 3 turns \(4 samples per turn, 12"),
         ("filter", 'dt = "0.001"', r"filter\.dt: expected a number, got '0\.001'"),
         ("filter", "dt = true", r"filter\.dt: expected a number, got True"),
