@@ -56,6 +56,19 @@ def _append_cell(cells, n, lo, hi):
 
 
 @_jit
+def _flat_terms(mask, bound, bound2):
+    """The terms of ``mask`` whose Lipschitz bound over a cell (``bound`` for the
+    current position's, ``bound2`` for the look-ahead's) is below CERT_SLACK: those
+    that take the reference's midpoint label there."""
+    flat = 0
+    if bound <= CERT_SLACK:
+        flat |= mask & ALL_TERMS
+    if bound2 <= CERT_SLACK:
+        flat |= mask & (PAIR_TERMS - ALL_TERMS)
+    return flat
+
+
+@_jit
 def _refine(
     el, k, lip, lip2, mask0, ew, l1, l2, r_min, r_max, levels, cells, st_i, st_a, st_b, stop
 ):
@@ -121,11 +134,7 @@ def _refine(
             if d >= COARSE_BITS and (d - COARSE_BITS) % SPLIT_BITS == 0:
                 # below the rounding of the evaluation: the reference's midpoint label
                 # (of each position whose bound is that small)
-                flat = 0
-                if bound <= CERT_SLACK:
-                    flat |= mask & ALL_TERMS
-                if bound2 <= CERT_SLACK:
-                    flat |= mask & (PAIR_TERMS - ALL_TERMS)
+                flat = _flat_terms(mask, bound, bound2)
                 if flat:
                     alpha = -PI + (i + 0.5) * width
                     if flat & ALL_TERMS:
@@ -406,11 +415,7 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
                 if ref_level:
                     # below the rounding of the evaluation: the reference's midpoint
                     # label (of each position whose bound is that small)
-                    flat = 0
-                    if bound <= CERT_SLACK:
-                        flat |= mk & ALL_TERMS
-                    if bound2 <= CERT_SLACK:
-                        flat |= mk & (PAIR_TERMS - ALL_TERMS)
+                    flat = _flat_terms(mk, bound, bound2)
                     if flat:
                         if not have_cs:
                             ca, sa = math.cos(alpha), math.sin(alpha)
