@@ -300,6 +300,38 @@ def test_margins_match_reference_on_random_cases(ref, nb, cases):
 
 
 @needs_numba
+def test_link_margin_below_is_the_margin_below_its_floor(ref, cases):
+    """The pruned smallest margin: bit for bit where below the floor, else >= the floor.
+
+    The floors sit at the true margin, just above and below it, and far from it, so an
+    element whose lower bound wrongly exceeded its margin would be skipped and show.
+    """
+    from elbowroom._kernels import fastgeom_numba as kern
+
+    rng = np.random.default_rng(16)
+    below = pruned = 0
+    for i, (geom, pose, alpha, config, segs, r_min, r_max, _) in enumerate(cases):
+        q, status = ref.ik(geom, pose, alpha + rng.normal(0.0, 0.3), config)
+        if status == IKStatus.UNREACHABLE:
+            continue
+        pts = kern.key_points(geom, q)
+        radius = rng.uniform(0.0, 0.1, segs.shape[0]) * rng.integers(0, 2)
+        want = kern.link_margins(pts, segs, radius, r_min, r_max)[0]
+        for offset in (-0.05, -1e-12, 0.0, 1e-12, 0.05, math.inf):
+            floor = want + offset if math.isfinite(want) else offset
+            got = kern.link_margin_below(pts, segs, radius, r_min, r_max, floor)
+            if want < floor:
+                below += 1
+                assert got == want, f"case {i}, floor {floor}: {got} != {want}"
+            else:
+                pruned += got != want
+                assert got >= floor, f"case {i}, floor {floor}: {got} < {floor}"
+    empty = np.empty((0, 2, 3))
+    assert kern.link_margin_below(pts, empty, np.empty(0), R_MIN, R_MAX, 0.0) == math.inf
+    assert below >= 3000 and pruned >= 50, (below, pruned)
+
+
+@needs_numba
 def test_ik_and_key_points_match_reference(ref, nb, cases):
     for i, (geom, pose, alpha, config, *_) in enumerate(cases[:500]):
         qa, sa = ref.ik(geom, pose, alpha, config)

@@ -59,9 +59,14 @@ from ..safety.volume import _U_SLACK as U_SLACK
 from ._jit import make_jit
 from .fastik import fk_core, ik
 
-# The constants above are the reference modules' own (one definition each); numba
-# freezes them into the machine code, and make_jit keys the cache on their values.
+#: Rounding allowance (m) of the margin lower bound of :func:`link_margin_below`: the
+#: bound's few operations on coordinates of at most a few metres round by far less.
+MARGIN_BOUND_SLACK = 1e-9
+
+# The constants above (the reference modules' own, one definition each, and this one);
+# numba freezes them into the machine code, and make_jit keys the cache on their values.
 _jit = make_jit(globals())
+_inline = make_jit(globals(), inline=True)
 
 
 # --------------------------------------------------------------------------- kinematics
@@ -88,12 +93,12 @@ def key_points(geom, q):
 # --------------------------------------------------------------------------- geometry
 
 
-@_jit
+@_inline
 def _clip01(x):
     return min(max(x, 0.0), 1.0)
 
 
-@_jit
+@_inline
 def closest_on_segment(p, a, b):
     """Parameter ``t`` in [0, 1] of the point of ``[a, b]`` closest to ``p`` (0 for a point)."""
     dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -104,7 +109,7 @@ def closest_on_segment(p, a, b):
     return _clip01(t)
 
 
-@_jit
+@_inline
 def segment_segment(p0, p1, q0, q1):
     """Closest points of ``[p0, p1]`` and ``[q0, q1]`` (Ericson 5.1.9, as the reference).
 
@@ -210,7 +215,7 @@ def point_query(ps, pe, pw, p, r_min, r_max):
     return u1, u2, d_a, d_b, d_c, d_m1, d_m2, m_upper, m_fore, d_b - r_max
 
 
-@_jit
+@_inline
 def cone_segment_min(start, end, origin, tip, r0, r1):
     """Minimum of a cone's radial margin over ``X(t) = start + t (end - start)``.
 
@@ -262,7 +267,7 @@ def cone_segment_min(start, end, origin, tip, r0, r1):
     return radial - (r0 + u * (r1 - r0)), t
 
 
-@_jit
+@_inline
 def segment_margin(ps, pe, pw, a, b, r_min, r_max):
     """Exact minimum of the point margin over the segment ``[a, b]`` (``segment_margin``).
 
@@ -309,6 +314,54 @@ def margins(geom, q, segs, radius, r_min, r_max):
 
 
 @_jit
+def _link_ball(p0, p1):
+    """Centre (3 floats) and radius of a ball holding the cone axis ``p0 -> p1`` with the
+    extent slack of :func:`cone_segment_min` (``U_SLACK`` of its length at each end)."""
+    dx, dy, dz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    cx, cy, cz = p0[0] + 0.5 * dx, p0[1] + 0.5 * dy, p0[2] + 0.5 * dz
+    return cx, cy, cz, length * (0.5 + U_SLACK)
+
+
+@_jit
+def link_margin_below(pts, segs, radius, r_min, r_max, floor):
+    """The smallest element margin of :func:`link_margins` where it is below ``floor``.
+
+    Returns the same float, bit for bit, where :func:`link_margins`' margin is below
+    ``floor``, and otherwise some value ``>= floor`` (inf for K = 0), without computing
+    every element's margin (no clearances): an element is skipped where a lower bound
+    of its margin is no smaller than ``floor`` or the smallest margin found so far.
+
+    The bound: every point with a finite cone margin lies within the cone's extent, so
+    its radial distance is its distance to the axis segment widened by ``U_SLACK`` at
+    both ends, inside the ball :func:`_link_ball`; the radius is at most ``r_max`` and
+    the elbow sphere's centre lies in both balls. So an element of half-length ``h`` and
+    midpoint ``c`` has a margin of at least ``min_b(|c - c_b| - R_b) - h - r_max -
+    radius[k]`` (less ``MARGIN_BOUND_SLACK`` for rounding).
+    """
+    ps, pe, pw = pts[0], pts[1], pts[2]
+    ux, uy, uz, ur = _link_ball(ps, pe)
+    fx, fy, fz, fr = _link_ball(pe, pw)
+    reach = max(r_min, r_max) + MARGIN_BOUND_SLACK
+    margin = np.inf
+    for k in range(segs.shape[0]):
+        a, b = segs[k, 0], segs[k, 1]
+        dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        cx, cy, cz = a[0] + 0.5 * dx, a[1] + 0.5 * dy, a[2] + 0.5 * dz
+        half = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz)
+        ex, ey, ez = cx - ux, cy - uy, cz - uz
+        d_u = math.sqrt(ex * ex + ey * ey + ez * ez) - ur
+        ex, ey, ez = cx - fx, cy - fy, cz - fz
+        d_f = math.sqrt(ex * ex + ey * ey + ez * ez) - fr
+        bound = min(d_u, d_f) - half - reach - radius[k]
+        if bound >= min(margin, floor):
+            continue  # its margin cannot be below either
+        m = segment_margin(ps, pe, pw, a, b, r_min, r_max)[0] - radius[k]
+        margin = min(margin, m)
+    return margin
+
+
+@_jit
 def foresee_scores(
     geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi, best_neg, best_key
 ):
@@ -344,7 +397,9 @@ def foresee_scores(
             if status == UNREACHABLE:
                 bad = True
                 break
-            m, _ = margins(geom, q, horizon[h], radius, r_min, r_max)
+            # Only a margin below max(0, worst) changes the count or the worst margin.
+            floor = max(0.0, worst)
+            m = link_margin_below(key_points(geom, q), horizon[h], radius, r_min, r_max, floor)
             if m < 0.0:
                 count += 1
             worst = min(worst, m)
