@@ -3,7 +3,7 @@
 Usage: ``python benchmarks/foresight_warp.py [N] [--offset I] [--plain]``.
 
 The random scenarios (``evaluate --seed 0``) move the human arms by sums of sinusoids,
-which the foresight's linear predictor (``ExactMethod._foresee``) suits. Here each
+which the foresight's linear predictor (``Foresight.choose``, control/foresight.py) suits. Here each
 scenario's arm motion is time-warped: the arms follow the same paths, but in segments of
 0.3-1.5 s that pause (30 %) or run at 0.3-1x their speed, so that the motion is neither
 periodic nor faster than the original. The script runs the exact method with the task

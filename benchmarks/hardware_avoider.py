@@ -88,7 +88,7 @@ def hindsight_shares(scenario, grid=BOUND_GRID, accel_scale=1.0):
     starts at rest at the preferred arm angle. ``accel_scale`` scales the acceleration
     limits (0: the path never leaves its start, the ``none`` method's arm angle).
     """
-    from elbowroom.control.exact import _limits_as_speed
+    from elbowroom.control.accel_plan import _limits_as_speed
     from elbowroom.experiments.oracles import grid_data
     from elbowroom.safety.feasible import alpha_rate_bound
 

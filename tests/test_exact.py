@@ -299,7 +299,7 @@ def test_preview_far_from_singularities_changes_nothing():
 def test_compiled_preview_check_equals_the_numpy_reference():
     pytest.importorskip("numba")
     from elbowroom._kernels.fastdp import viable_first
-    from elbowroom.control import exact as avoidance
+    from elbowroom.control import preview as avoidance
 
     rng = np.random.default_rng(3)
     for _ in range(50):

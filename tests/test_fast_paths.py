@@ -167,7 +167,7 @@ def test_preview_recursion_equals_the_numpy_reference_on_smooth_grids(wrap_joint
     sit next to each angle, with invalid angles and limits that make the answer mixed."""
     pytest.importorskip("numba")
     from elbowroom._kernels.fastdp import viable_first
-    from elbowroom.control import exact as avoidance
+    from elbowroom.control import preview as avoidance
 
     rng = np.random.default_rng(11 if wrap_joint is None else 12 + wrap_joint)
     mixed = 0
@@ -190,7 +190,7 @@ def test_preview_ik_grid_compiled_equals_the_batch_ik(monkeypatch):
     loop when numba is there); without numba, the numpy batch (to rounding)."""
     pytest.importorskip("numba")
     import elbowroom._kernels as kernels
-    from elbowroom.control import exact as avoidance
+    from elbowroom.control import preview as avoidance
 
     rng = np.random.default_rng(9)
     q = rng.uniform(ROBOT.lower * 0.9, ROBOT.upper * 0.9, (6, 7))
@@ -235,7 +235,7 @@ def test_preview_ik_grid_of_a_read_only_preview_compiles_nothing_new():
     would compile a read-only variant inside the control loop)."""
     pytest.importorskip("numba")
     from elbowroom._kernels import load
-    from elbowroom.control import exact as avoidance
+    from elbowroom.control import preview as avoidance
 
     kern = load("fastik")
     flanges = ROBOT.fk(np.random.default_rng(4).uniform(-1.0, 1.0, (5, 7)))

@@ -19,13 +19,9 @@ from hypothesis import strategies as st
 
 from elbowroom import Avoider, Robot, SafetyVolume, paper_experiment, run
 from elbowroom.control.accel_guard import ACCEL_FRACTION, AccelGuard
-from elbowroom.control.exact import (
-    ACCEL_PLAN_FRACTION,
-    FORESEE_STEPS,
-    ExactMethod,
-    _brake_step,
-    _component_bounds,
-)
+from elbowroom.control.accel_plan import ACCEL_PLAN_FRACTION, _brake_step
+from elbowroom.control.exact import ExactMethod, _component_bounds
+from elbowroom.control.foresight import FORESEE_STEPS
 from elbowroom.control.hardware import limit_excess
 from elbowroom.control.method import StepContext
 from elbowroom.errors import ConfigError, InputError
@@ -397,9 +393,9 @@ def test_component_bounds_hand_computed():
 def _approach(acc, steps, monkeypatch):
     """Margins and results of the exact method with the stage while one point
     accelerates from rest towards the elbow (0.7 m away along the arm plane's normal)."""
-    import elbowroom.control.exact as exact
+    import elbowroom.control.foresight as foresight
 
-    monkeypatch.setattr(exact, "FORESEE_STEPS", steps)
+    monkeypatch.setattr(foresight, "FORESEE_STEPS", steps)
     q0 = ROBOT.ik(POSE, 0.0).q
     ps, pe, pw, _ = ROBOT.key_points(q0)
     n = np.cross(pe - ps, pw - pe)
@@ -439,8 +435,8 @@ def test_foresight_stays_inside_the_joint_limit_arc():
     free = []
     for within in ((-np.inf, np.inf), (-1e-12, 1e-12)):
         m.reset()
-        m._prev_segs3, m._prev_segs2, m._last_step = frames[0], frames[1], 0.0
-        free.append(m._foresee(ctx, 0.0, 0.0, 0.0, lim, within))
+        m._foresight._prev2, m._foresight._last_step = frames[0], 0.0
+        free.append(m._foresight.choose(ctx, frames[1], 0.0, 0.0, 0.0, lim, within))
     assert free[0] != 0.0 and abs(free[0]) <= lim  # moves away
     assert free[1] == 0.0  # no room inside the joint-limit arc: the planned step
 
@@ -458,7 +454,7 @@ AR_WINDOW = 40
 
 def _ar_backends():
     """(name, fit, predict) of the numpy references and, with numba, the kernels."""
-    from elbowroom.control.exact import _ar_fit_numpy, _ar_predict_numpy
+    from elbowroom.control.foresight import _ar_fit_numpy, _ar_predict_numpy
 
     out = [("numpy", _ar_fit_numpy, _ar_predict_numpy)]
     try:
@@ -542,9 +538,9 @@ def test_ar_kernels_match_their_numpy_references():
 def test_predictor_window_fills_and_restarts_on_a_new_element_count():
     """The foresight's window: None until FORESEE_MIN_FRAMES frames, then the filled rows
     oldest first (at most FORESEE_WINDOW); another element count starts it again."""
-    from elbowroom.control.exact import FORESEE_MIN_FRAMES, FORESEE_WINDOW
+    from elbowroom.control.foresight import FORESEE_MIN_FRAMES, FORESEE_WINDOW
 
-    m = _exact_method(True)
+    m = _exact_method(True)._foresight
     one = np.zeros((1, 2, 3))
     for i in range(FORESEE_MIN_FRAMES - 1):
         assert m._remember_frame(one + i) is None
@@ -571,7 +567,7 @@ def test_foresight_numpy_path_takes_the_compiled_step(monkeypatch):
     """An obstacle closing on the elbow at constant speed, observed for 12 frames (the AR
     predictor runs): the foresight's step on the numpy backend (Python scoring loop,
     numpy fit) equals the compiled one, and it moves the elbow (a candidate wins)."""
-    import elbowroom.control.exact as exact
+    import elbowroom.control.foresight as foresight
 
     flange = ROBOT._flange(POSE)
     q0 = ROBOT.ik(POSE, 0.0).q
@@ -579,16 +575,16 @@ def test_foresight_numpy_path_takes_the_compiled_step(monkeypatch):
     n = np.cross(pe - ps, pw - pe)
     n /= np.linalg.norm(n)
     frames = [(pe + (0.60 - 0.04 * i) * n)[None, None].repeat(2, axis=1) for i in range(12)]
-    real = exact._fastgeom.get_backend
+    real = foresight._fastgeom.get_backend
     steps = []
     for backend in ("numba", "numpy"):
-        monkeypatch.setattr(exact._fastgeom, "get_backend", lambda name, b=backend: real(b))
-        m = _exact_method(True)
+        monkeypatch.setattr(foresight._fastgeom, "get_backend", lambda name, b=backend: real(b))
+        m = _exact_method(True)._foresight
         for f in frames[:-1]:
             m._remember_frame(f)
-        m._prev_segs3, m._prev_segs2, m._last_step = frames[-3], frames[-2], 0.0
+        m._prev2, m._last_step = frames[-3], 0.0
         ctx = StepContext(POSE, flange, frames[-1], False, None, None, [])
-        steps.append(m._foresee(ctx, 0.0, 0.0, 0.0, 0.05, (-np.inf, np.inf)))
+        steps.append(m.choose(ctx, frames[-2], 0.0, 0.0, 0.0, 0.05, (-np.inf, np.inf)))
     assert steps[0] != 0.0
     assert steps[1] == pytest.approx(steps[0], abs=BACKEND_STEP_TOL)
 

@@ -47,11 +47,6 @@ from .accel_guard import AccelGuard
 from .algorithm1 import SOLID_NONE
 from .exact import (  # noqa: F401  (re-exported: the exact method's defaults)
     LOOKAHEAD,
-    PREVIEW_GRID,
-    PREVIEW_HORIZON,
-    PREVIEW_STEP,
-    PREVIEW_WATCH,
-    PREVIEW_WIDTH,
     RATE_FRACTION,
     REQUIRED_MARGIN,
     RETURN_POLE,
@@ -65,6 +60,13 @@ from .hold import HoldMethod
 from .inputs import MAX_RANGE, OBSTACLE_TIMEOUT, InputReader, ObstacleFrame
 from .method import ArmAngleMethod, StepContext
 from .paper import PaperMethod
+from .preview import (  # noqa: F401  (re-exported: the exact method's defaults)
+    PREVIEW_GRID,
+    PREVIEW_HORIZON,
+    PREVIEW_STEP,
+    PREVIEW_WATCH,
+    PREVIEW_WIDTH,
+)
 from .result import StepResult
 from .settings import METHODS, AvoiderSettings
 from .speed_guard import SpeedGuard

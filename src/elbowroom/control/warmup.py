@@ -16,7 +16,7 @@ up again when the method changes):
   batch IK and the backward recursion);
 * the speed guard (a pose jump that must be limited), an unreachable pose (the hold);
 * the exact method's foresight: its predictor and stop candidates are called directly
-  (:func:`~elbowroom.control.exact.warm_foresight`; the synthetic run changes its
+  (:func:`~elbowroom.control.foresight.warm_foresight`; the synthetic run changes its
   element count too often for the predictor's window to fill).
 
 The twin's results are discarded; the avoider itself is untouched. Afterwards the
@@ -104,7 +104,7 @@ def warm_up(avoider) -> float:
     twin.reset()
     _run(twin, robot)
     if avoider.method == "exact":
-        from .exact import warm_foresight
+        from .foresight import warm_foresight
 
         warm_foresight()
     return time.perf_counter() - t0
