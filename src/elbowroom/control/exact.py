@@ -23,7 +23,8 @@ singularity only arm angles from which those poses can be followed within the jo
 speeds are kept. With the hardware stage (``plan_acceleration``) the step also keeps
 within the arm-angle acceleration the joint acceleration limits allow, brakes before
 the ends of its arc and leaves a closing end early enough to move at its speed
-(:meth:`ExactMethod._plan_step`); the escape's stop on re-entry is then a braking.
+(:func:`~elbowroom.control.accel_plan.plan_step`); the escape's stop on re-entry is then
+a braking.
 Where the planned step is predicted to meet an obstacle within FORESEE_STEPS samples
 (each element predicted by a linear (autoregressive) model fitted to its last
 FORESEE_WINDOW frames, at most FORESEE_MAX_SPEED fast), the step of the jerk-limited
@@ -43,21 +44,20 @@ import numpy as np
 from .._kernels import fastgeom as _fastgeom
 from ..kinematics import closed_form as _k
 from ..kinematics.robot import Robot
-from ..safety.arcs import TWO_PI, ArcSet, wrap_angle
+from ..safety.arcs import TWO_PI, wrap_angle
 from ..safety.feasible import (
     _NO_SPEEDS,
     ExactSetsKernel,
     _exact_target,
-    _limits,
     alpha_rate_bound,
     best_margin_angle,
     clearance_within_joint_limits,
     feasible_set,
-    joint_limit_arcs_by_joint,
 )
 from ..safety.volume import SafetyVolume
-from .accel_plan import ACCEL_PLAN_FRACTION, _bound, _brake_step, _limits_as_speed
+from .accel_plan import _limits_as_speed, plan_step
 from .algorithm1 import SOLID_NONE
+from .escape import escape_way
 from .filter import CriticallyDampedFilter
 from .foresight import Foresight
 from .method import ArmAngleMethod, MethodOutput, StepContext
@@ -88,9 +88,6 @@ RETURN_POLE = 0.2
 #: spread over the joint-limit arcs are tried for the best margin (2.5 deg apart on a
 #: full circle: the margin changes by at most ~13 mm between them at 0.3 m).
 BEST_MARGIN_GRID = 144
-#: A closing arc end moving more than this many rate-limited steps in one step has
-#: jumped (arcs split or merged), not moved: its speed is not used for the plan.
-ARC_END_JUMP = 3.0
 
 
 class ExactMethod(ArmAngleMethod):
@@ -364,53 +361,12 @@ class ExactMethod(ArmAngleMethod):
         return ahead
 
     def _plan_step(self, pose, alpha_prev, alpha_prev2, step, lower, upper, lim, acc=None):
-        r"""The arm-angle step within the acceleration the joints allow (``plan_acceleration``).
-
-        With :math:`a` = ACCEL_PLAN_FRACTION times the arm-angle acceleration the joint
-        acceleration limits allow at this pose (:func:`alpha_rate_bound` of the
-        accelerations), :math:`\delta = a\,\Delta t^2` the change of the step it allows
-        per sample, and :math:`D` the distance to an end of the arc the elbow is in
-        (``lower``, ``upper``), the step :math:`s` keeps room to stop before that end,
-        moving with it where it closes on the elbow (its speed :math:`\dot u\Delta t`
-        from the last step's bounds):
-
-        .. math::
-
-            s \le \dot u\Delta t + b(D), \qquad
-            b(D) = \delta\left(\sqrt{2D/\delta + 1/4} - 1/2\right),
-
-        (the largest step from which steps shrinking by :math:`\delta` stop within
-        :math:`D`), the mirror image at ``lower``, and then changes by at most
-        :math:`\delta` from the last step: the elbow starts its escape from a closing end
-        early enough to leave at the end's speed, and brakes before it arrives,
-        instead of jumping to the rate limit when the end reaches it.
-        """
-        prev_step = alpha_prev - alpha_prev2
+        """The step within the acceleration the joints allow, braking before the arc's
+        ends (:func:`~elbowroom.control.accel_plan.plan_step`, with the last step's
+        ``lower``, ``upper``, which it remembers for the next)."""
         bounds, self._prev_bounds = self._prev_bounds, (lower, upper)
-        if acc is None:  # (else computed with the step's sets: ExactMethod._sets)
-            acc = _bound(self._accel_robot, pose, alpha_prev, self.config)
-        if not math.isfinite(acc) or acc <= 0.0:
-            return step  # alpha moves no joint (or a singularity): nothing to plan with
-        dv = ACCEL_PLAN_FRACTION * acc * self.dt * self.dt
-        hi, lo = math.inf, -math.inf
-        jump = ARC_END_JUMP * lim
-        if math.isfinite(upper):
-            u_step = 0.0
-            if bounds is not None and math.isfinite(bounds[1]):
-                u_step = upper - bounds[1]
-                u_step = min(u_step, 0.0) if abs(u_step) <= jump else 0.0
-            hi = u_step + _brake_step(max(upper - alpha_prev, 0.0), dv)
-        if math.isfinite(lower):
-            l_step = 0.0
-            if bounds is not None and math.isfinite(bounds[0]):
-                l_step = lower - bounds[0]
-                l_step = max(l_step, 0.0) if abs(l_step) <= jump else 0.0
-            lo = l_step - _brake_step(max(alpha_prev - lower, 0.0), dv)
-        if lo > hi:  # both ends close faster than the elbow can keep from both
-            lo = hi = 0.5 * (lo + hi)
-        step = min(max(step, lo), hi)
-        step = min(max(step, -lim), lim)
-        return min(max(step, prev_step - dv), prev_step + dv)
+        return plan_step(self._accel_robot, self.config, self.dt, bounds, pose, alpha_prev,
+                         alpha_prev2, step, lower, upper, lim, acc)  # fmt: skip
 
     def _best_margin_angle(self, flange, segs, arcs, alpha_prev):
         """The arm angle in ``arcs`` with the largest smallest margin of ``segs``
@@ -441,39 +397,10 @@ class ExactMethod(ArmAngleMethod):
         return alpha_prev if best is None else best
 
     def _escape_way(self, pose, arcs, alpha_prev, offset, start):
-        """The way out of the feasible set's complement that does not cross a singular
-        band of q2 or q6 (or their limits), where the moving pose would drive q1/q3 or
-        q5/q7 beyond their speed limits.
-
-        The shortest way (``offset`` to ``start``) if it does not cross one, else the
-        other way if that does not; if both do, the shortest way, bounded at the
-        band's edge. Returns (offset, start, lower, upper): the signed distance to
-        the entry angle, the entry, and bounds on the command (+-inf: none).
-        """
-        blocked = _singular_band(self._guarded, pose, self.config)
-        if blocked.is_empty or blocked.contains(alpha_prev):
-            return offset, start, -math.inf, math.inf
-
-        def crosses(off):
-            way = (alpha_prev, alpha_prev + off) if off >= 0.0 else (alpha_prev + off, alpha_prev)
-            return blocked.intersect(ArcSet([way])).measure > self.arc_tol
-
-        def first(arc_set, sign):
-            """Signed distance and angle of ``arc_set``'s first end point from alpha_prev."""
-            gap, end = min(
-                ((sign * (a - alpha_prev)) % TWO_PI, a) for lo, hi in arc_set.arcs for a in (lo, hi)
-            )  # fmt: skip
-            return sign * gap, end
-
-        if not crosses(offset):
-            return offset, start, -math.inf, math.inf
-        other, entry = first(arcs, -1.0 if offset >= 0.0 else 1.0)
-        if not crosses(other):
-            return other, wrap_angle(entry), -math.inf, math.inf
-        edge, _ = first(blocked, 1.0 if offset >= 0.0 else -1.0)
-        if offset >= 0.0:
-            return offset, start, -math.inf, alpha_prev + edge - self.arc_tol
-        return offset, start, alpha_prev + edge + self.arc_tol, math.inf
+        """The way out that does not cross a singular band of q2 or q6
+        (:func:`~elbowroom.control.escape.escape_way`): (offset, start, lower, upper)."""
+        return escape_way(self._guarded, self.config, self.arc_tol, pose, arcs, alpha_prev,
+                          offset, start)  # fmt: skip
 
     def _smooth(self, filt, goal: float, alpha_prev: float) -> float:
         """One filter step towards ``goal``; towards the preferred arm angle (the
@@ -506,22 +433,6 @@ class ExactMethod(ArmAngleMethod):
         filt.replace_output(a)
         ctx.flags.append("previewed")
         return a
-
-
-def _singular_band(robot, pose, config) -> ArcSet:
-    """Where q2 or q6 leaves its limits (the closure of the complement of both joints'
-    limit arcs at ``pose``), compiled where it can be (``fastarcs.singular_band``: the
-    same operations as the ArcSet expression here, one call)."""
-    from .._kernels import load
-
-    fa = load("fastarcs")
-    if fa is not None:
-        flange = np.ascontiguousarray(robot._flange(pose), dtype=np.float64)
-        status, iv, n = fa.singular_band(robot.geometry, flange, config, *_limits(robot, 0.0))
-        if status != _k.IKStatus.UNREACHABLE:
-            return ArcSet._from_canonical(iv[:n].copy())
-    lim = joint_limit_arcs_by_joint(robot, pose, config, 0.0)  # (raises where unreachable)
-    return lim[1].intersect(lim[5]).complement()
 
 
 def _component_bounds(arcs, alpha):
