@@ -8,7 +8,7 @@
    :data:`~elbowroom.experiments.randomized.DEFAULT_DT`), runs the exact method as
    ``evaluate`` runs it (``preview=True``, ``hardware_stage=False``) and picks the
    scenario whose commands have the largest peak joint acceleration as a fraction of
-   the limits (:func:`~elbowroom.control.hardware.limit_excess`, finite differences at
+   the limits (:func:`~elbowroom.control.limit_check.limit_excess`, finite differences at
    the sample time; ties: the lower index). ``--index`` skips the choice.
 2. **Replay.** The chosen scenario on the URDF's robot (``scenario.replace(robot=
    Robot.iiwa14())``, as ``elbowroom validate --dynamic paper`` builds the paper's
@@ -53,7 +53,7 @@ def choose(n: int, seed: int, progress=None) -> tuple[int, list[tuple[int, float
     """Index of the scenario with the largest peak joint acceleration fraction (module
     docstring, step 1) and the ``(index, acceleration, jerk)`` peak fractions of all."""
     from elbowroom import run
-    from elbowroom.control.hardware import limit_excess
+    from elbowroom.control.limit_check import limit_excess
     from elbowroom.experiments.randomized import (
         DEFAULT_DT,
         DEFAULT_SAMPLES,
@@ -78,7 +78,7 @@ def replay(index: int | None, n: int, seed: int, paper: bool = False) -> dict:
     ``paper``: of the paper's experiment instead (``run`` without the preview, as
     benchmarks/hardware_avoider.py runs it)."""
     from elbowroom import run
-    from elbowroom.control.hardware import limit_excess
+    from elbowroom.control.limit_check import limit_excess
     from elbowroom.experiments.randomized import (
         DEFAULT_DT,
         DEFAULT_SAMPLES,

@@ -45,7 +45,7 @@ START_SAMPLES = 20
 
 
 def _row(name, rec, robot):
-    from elbowroom.control.hardware import limit_excess
+    from elbowroom.control.limit_check import limit_excess
 
     ex = limit_excess(rec.q, rec.dt, robot)
     tp = rec.tracking_position[START_SAMPLES:]

@@ -153,7 +153,9 @@ def main(argv=None) -> int:
                     help="passes of the Avoider.step loop (0: skip it)")  # fmt: skip
     args = ap.parse_args(argv)
     from elbowroom import Robot, paper_experiment, run
-    from elbowroom.control.hardware import HardwareStage, StageFlag, limit_excess
+    from elbowroom.control.hardware import HardwareStage
+    from elbowroom.control.limit_check import limit_excess
+    from elbowroom.control.stage_result import StageFlag
     from elbowroom.validation.dynamic import PHYSICS_DT, _reference
 
     scenario = paper_experiment()

@@ -22,7 +22,7 @@ from elbowroom.control.accel_guard import ACCEL_FRACTION, AccelGuard
 from elbowroom.control.accel_plan import ACCEL_PLAN_FRACTION, _brake_step
 from elbowroom.control.exact import ExactMethod, _component_bounds
 from elbowroom.control.foresight import FORESEE_STEPS
-from elbowroom.control.hardware import limit_excess
+from elbowroom.control.limit_check import limit_excess
 from elbowroom.control.method import StepContext
 from elbowroom.errors import ConfigError, InputError
 from elbowroom.experiments.randomized import (
@@ -40,7 +40,7 @@ SV = SafetyVolume(0.1, 0.2)
 DT = 0.06
 POSE = np.array([[-1.0, 0, 0, 0.5], [0, 1, 0, -0.2], [0, 0, -1, 0.2], [0, 0, 0, 1]])
 #: Finite differences of samples of a trajectory within the limits score <= 1
-#: (control.hardware.limit_excess); Ruckig holds its limits to 1e-12 absolute, the third
+#: (control.limit_check.limit_excess); Ruckig holds its limits to 1e-12 absolute, the third
 #: difference at 50-60 ms divides rounding of ~1e-16 rad by dt^3 ~ 2e-4: far below this.
 FD_REL = 1e-6
 #: Margin slack of the exact method's certified arcs (as tests/test_exact.py).

@@ -12,19 +12,18 @@ from hypothesis import strategies as st
 
 from elbowroom import Robot
 from elbowroom.control.hardware import (
-    LIMIT_RTOL,
     POSITION_MARGIN,
-    RESULT_RAISED,
     HardwareStage,
-    StageFlag,
     _stop_extrema,
     _stop_reach,
     _stop_segments,
     _stop_state,
     _stopping_distance,
-    limit_excess,
     stopping_distance,
 )
+from elbowroom.control.limit_check import limit_excess
+from elbowroom.control.stage_limits import LIMIT_RTOL
+from elbowroom.control.stage_result import RESULT_RAISED, StageFlag
 from elbowroom.errors import InputError
 
 # -- tolerances ----------------------------------------------------------------------
@@ -363,7 +362,7 @@ def test_candidate_near_a_limit_that_can_stop_is_accepted():
     qd[0], qdd[0] = 0.5, -2.0
     d_hi = _stop_extrema(0.0, 0.5, -2.0, ROBOT.max_acceleration[0], ROBOT.max_jerk[0])[1]
     q[0] = ROBOT.upper[0] - d_hi - 1e-9  # its stop ends 1 nrad before the limit
-    assert not stage._far_lo[0] <= q[0] <= stage._far_hi[0]
+    assert not stage._limits.far_lo[0] <= q[0] <= stage._limits.far_hi[0]
     _fake_candidate(stage, q, qd, qdd)
     res = stage.step(np.zeros(7))
     assert res.ok and res.flags == StageFlag.NONE

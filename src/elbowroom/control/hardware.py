@@ -1,14 +1,16 @@
 r"""A jerk-limited online trajectory stage (Ruckig) between a method and the robot.
 
-Size: about 810 lines: the stage, its certified-stop fallback and the limit checks share
-Ruckig's state conventions; the closed-form stop itself is :mod:`~elbowroom.control.jerk_stop`.
+The stage's per-joint limit decisions (the target's clipping, the stop's certificate)
+are :class:`~elbowroom.control.stage_limits.StageLimits`, its result
+:class:`~elbowroom.control.stage_result.StageResult`, the closed-form stop
+:mod:`~elbowroom.control.jerk_stop`.
 
 :class:`HardwareStage` takes one joint target per cycle (the method's command,
 which may jump every cycle) and returns the next state of a trajectory that stays
 within the robot's joint position, speed, acceleration and jerk limits
 (:class:`~elbowroom.kinematics.robot.Robot` ``lower``, ``upper``, ``max_speed``,
-``max_acceleration``, ``max_jerk``). :func:`limit_excess` checks any sampled joint
-trajectory against the same limits by finite differences.
+``max_acceleration``, ``max_jerk``). :func:`~elbowroom.control.limit_check.limit_excess`
+checks any sampled joint trajectory against the same limits by finite differences.
 
 How a step works
 ----------------
@@ -87,10 +89,6 @@ target states", RSS 2021 (Ruckig). pantor/ruckig issues #19 and #68
 
 from __future__ import annotations
 
-import enum
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from .._checks import as_float_array, positive_scalar
@@ -104,96 +102,14 @@ from .jerk_stop import (  # noqa: F401  (re-exported: the stage's stop, tested t
     _stopping_distance,
     stopping_distance,
 )
+from .stage_limits import POSITION_MARGIN, StageLimits
+from .stage_result import RESULT_RAISED, StageFlag, StageResult, _stage_result
 
-__all__ = [
-    "POSITION_MARGIN",
-    "HardwareStage",
-    "LimitExcess",
-    "StageFlag",
-    "StageResult",
-    "limit_excess",
-    "stopping_distance",
-]
-
-#: Targets are clipped this far inside the position limits, rad: far above Ruckig's
-#: position accuracy (1e-8 in its test suite) so that a target at a limit never gets a
-#: certified stop rejected by rounding, far below any meaningful joint angle.
-POSITION_MARGIN = 1e-6
-#: Relative tolerance on the candidate's velocity and acceleration against the limits:
-#: Ruckig holds them to 1e-12 absolute (its README); anything above this is an error.
-LIMIT_RTOL = 1e-9
-#: Ruckig holds the velocity limit when |a| <= sqrt(2 j (v_max - |v|)) (its README,
-#: "Input Validation"); :meth:`HardwareStage.reset` checks that condition with this
-#: relative slack.
-STATE_RTOL = 1e-9
-#: Ruckig result code used for a calculation that raised ``RuckigError``.
-RESULT_RAISED = -1
-#: Relative margin on the speed below which a target acceleration's headroom
-#: ``sqrt(2 j (v_max - |v|))`` is certainly the acceleration limit (the fast path of
-#: :meth:`HardwareStage.step`): far above the sqrt's rounding (1e-16), far below any
-#: speed that matters.
-HEADROOM_SLACK = 1e-9
-#: Added to the bound on a stop's excursion (``_stop_reach``) before a joint that far
-#: from its limits is certified without computing its stop, rad: above the rounding of
-#: the computed extrema (1e-15 rad), below anything physical.
-REACH_SLACK = 1e-9
-
-
-class StageFlag(enum.IntFlag):
-    """What a :meth:`HardwareStage.step` did besides following its target."""
-
-    NONE = 0
-    #: The target position was outside the position limits (minus the margin): clipped.
-    TARGET_CLIPPED = 1
-    #: The target velocity was reduced (speed limit, clipped position, unstoppable).
-    VELOCITY_CLIPPED = 2
-    #: Ruckig returned or raised an error while planning to the target.
-    RUCKIG_ERROR = 4
-    #: The candidate could not stop inside the position limits.
-    POSITION_LIMIT = 8
-    #: The stop from the candidate could not be computed. Not raised since the stop is
-    #: computed in closed form (it cannot fail); kept so that stored flag values keep
-    #: their meaning.
-    STOP_ERROR = 16
-    #: The candidate's velocity or acceleration exceeded a limit.
-    LIMIT_EXCEEDED = 32
-    #: The step followed the committed stop instead of the plan to the target.
-    FALLBACK = 64
-
+__all__ = ["POSITION_MARGIN", "HardwareStage", "stopping_distance"]
 
 _ZERO7 = (0.0,) * 7
 #: Every joint rejected (a Ruckig error).
 _ALL = tuple(range(7))
-
-#: Every combination of the flags, built once (IntFlag construction is slow in a hot path).
-_FLAGS = tuple(StageFlag(i) for i in range(2 * max(StageFlag)))
-
-
-@dataclass(frozen=True)
-class StageResult:
-    """The stage's state after one cycle.
-
-    Attributes
-    ----------
-    q, qd, qdd : arrays, shape (7,)
-        Joint positions (rad), velocities (rad/s) and accelerations (rad/s^2).
-    jerk : array, shape (7,)
-        Mean jerk over the cycle, (qdd - previous qdd) / dt, rad/s^3.
-    flags : StageFlag
-    ok : bool
-        True when the step followed the plan to its target (no ``FALLBACK``).
-    result : int
-        Ruckig's result code of the plan to the target (0 Working, 1 Finished,
-        negative: an error; :data:`RESULT_RAISED` when it raised).
-    """
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    jerk: np.ndarray
-    flags: StageFlag
-    ok: bool
-    result: int
 
 
 def _ruckig():
@@ -244,46 +160,14 @@ class HardwareStage:
         rk = _ruckig()
         self._rk = rk
         self._ok_results = (int(rk.Result.Working), int(rk.Result.Finished))
-        self._lower = robot.lower.tolist()
-        self._upper = robot.upper.tolist()
-        self._lo_t = (robot.lower + POSITION_MARGIN).tolist()
-        self._hi_t = (robot.upper - POSITION_MARGIN).tolist()
-        self._vmax = robot.max_speed.tolist()
-        self._amax = robot.max_acceleration.tolist()
-        self._jmax = robot.max_jerk.tolist()
-        self._vtol = [v * (1.0 + LIMIT_RTOL) for v in self._vmax]
-        self._atol = [a * (1.0 + LIMIT_RTOL) for a in self._amax]
+        # The limits and their per-joint decisions (stage_limits.StageLimits), read as
+        # the stage's own attributes in the loops of _advance (one lookup each).
+        lim = self._limits = StageLimits(robot)
+        self._lower, self._upper, self._lo_t, self._hi_t = lim.lower, lim.upper, lim.lo_t, lim.hi_t
+        self._vmax, self._amax, self._jmax = lim.vmax, lim.amax, lim.jmax
+        self._target_bounds, self._state_bounds = lim.target_bounds, lim.state_bounds
+        self._certified, self._inside, self._clip_joint = lim.certified, lim.inside, lim.clip_joint
         self._inv_dt = 1.0 / self.dt
-        # Fast paths (every one decides exactly as the full computation would):
-        # a target velocity needs its stopping distance checked only where a stop at the
-        # full speed could leave the limits; a target acceleration's headroom is the
-        # acceleration limit where |v| <= _vfree (the margin keeps rounding of the sqrt
-        # from deciding); a candidate's stop needs computing only within _stop_reach of
-        # a limit (REACH_SLACK: rounding of the computed extrema).
-        dfull = [
-            _stopping_distance(v, a, j)
-            for v, a, j in zip(self._vmax, self._amax, self._jmax, strict=True)
-        ]
-        self._vlo = [lo + d for lo, d in zip(self._lower, dfull, strict=True)]
-        self._vhi = [hi - d for hi, d in zip(self._upper, dfull, strict=True)]
-        self._vfree = [
-            v - a * a / (2.0 * j) * (1.0 + HEADROOM_SLACK)
-            for v, a, j in zip(self._vmax, self._amax, self._jmax, strict=True)
-        ]
-        self._aroom = [a * (1.0 - LIMIT_RTOL) for a in self._amax]
-        reach = [
-            _stop_reach(v, at, a, j) + REACH_SLACK
-            for v, at, a, j in zip(self._vtol, self._atol, self._amax, self._jmax, strict=True)
-        ]
-        self._far_lo = [lo + d for lo, d in zip(self._lower, reach, strict=True)]
-        self._far_hi = [hi - d for hi, d in zip(self._upper, reach, strict=True)]  # fmt: skip
-        # The same bounds per joint, for the loops of step (one tuple unpacked per joint
-        # is cheaper than a list lookup per bound).
-        self._target_bounds = tuple(zip(range(7), self._vfree, self._aroom, self._vlo,
-            self._vhi, self._lo_t, self._hi_t, self._amax, self._jmax, self._lower,
-            self._upper, strict=True))  # fmt: skip
-        self._state_bounds = tuple(zip(range(7), self._vtol, self._atol, self._far_lo,
-            self._far_hi, strict=True))  # fmt: skip
         self._otg = rk.Ruckig(7, self.dt)
         self._inp = rk.InputParameter(7)
         self._out = rk.OutputParameter(7)
@@ -347,66 +231,16 @@ class HardwareStage:
             Naming the argument: a wrong shape, a non-finite entry, a value outside
             its limit, or a state that cannot stop inside the position limits.
         """
-        robot = self.robot
         q = _vector(q, "q")
         qd = np.zeros(7) if qd is None else _vector(qd, "qd")
         qdd = np.zeros(7) if qdd is None else _vector(qdd, "qdd")
-        out = np.nonzero((q < robot.lower) | (q > robot.upper))[0]
-        if out.size:
-            j = int(out[0])
-            raise InputError(
-                f"q: joint {j + 1} at {q[j]:.6g} rad is outside its limits"
-                f" [{robot.lower[j]:.6g}, {robot.upper[j]:.6g}]"
-            )
-        fast = np.nonzero(np.abs(qd) > robot.max_speed)[0]
-        if fast.size:
-            j = int(fast[0])
-            raise InputError(
-                f"qd: joint {j + 1} at {qd[j]:.6g} rad/s exceeds its speed limit"
-                f" {robot.max_speed[j]:.6g}"
-            )
-        room = np.sqrt(2.0 * robot.max_jerk * (robot.max_speed - np.abs(qd)))
-        bad = np.nonzero(
-            (np.abs(qdd) > robot.max_acceleration) | (np.abs(qdd) > room * (1.0 + STATE_RTOL))
-        )[0]
-        if bad.size:
-            j = int(bad[0])
-            raise InputError(
-                f"qdd: joint {j + 1} at {qdd[j]:.6g} rad/s^2 exceeds its acceleration limit"
-                f" {robot.max_acceleration[j]:.6g} or the speed limit's headroom"
-                f" sqrt(2 j (v_max - |qd|)) = {room[j]:.6g}"
-            )
-        state = (q.tolist(), qd.tolist(), qdd.tolist())
-        for j in range(7):
-            if not self._inside(j, state[0][j], state[1][j], state[2][j]):
-                raise InputError(
-                    f"qd: from this state joint {j + 1} cannot stop inside its position limits"
-                )
+        state = self._limits.check_state(q, qd, qdd)
         self._origin = [state] * 7
         self._joint_t = [0.0] * 7
         self._state = state
         self._passed = False
 
     # ------------------------------------------------------------------ step
-    def _certified(self, j: int, p: float, v: float, a: float) -> bool:
-        """:meth:`_inside` for a state within the speed and acceleration limits, by the
-        bound of :func:`_stop_reach` at its own ``|v|`` and ``|a|`` first (the
-        stop's excursion is within it), by the stop's extrema where that does not
-        decide."""
-        amax, jmax = self._amax[j], self._jmax[j]
-        aa = abs(a)
-        vb = abs(v) + aa * aa / (2.0 * jmax)
-        d = _stopping_distance(vb, amax, jmax) + vb * aa / jmax + REACH_SLACK
-        if self._lower[j] + d <= p <= self._upper[j] - d:
-            return True
-        return self._inside(j, p, v, a)
-
-    def _inside(self, j: int, p: float, v: float, a: float) -> bool:
-        """Whether joint j's stop from ``(p, v, a)`` (:func:`_stop_segments`) stays within
-        its position limits (False for NaN)."""
-        lo, hi = _stop_extrema(p, v, a, self._amax[j], self._jmax[j])
-        return lo >= self._lower[j] and hi <= self._upper[j]
-
     def step(self, q_target, qd_target=None, qdd_target=None) -> StageResult:
         """Advance one cycle towards a joint target (module docstring, steps 1-4).
 
@@ -627,61 +461,6 @@ class HardwareStage:
         self._state = state
         return q1, v1, a1, a0, flags, accepted, result
 
-    def _clip_joint(self, j: int, tq: list, tv: list | None, ta: list | None) -> int:
-        """Clip joint j's target position ``tq[j]``, velocity ``tv[j]`` and acceleration
-        ``ta[j]`` in place (None: not given) as the module docstring's step 1 and
-        :meth:`step` say; the flags."""
-        flags = 0
-        x = tq[j]
-        clipped = True
-        if x < self._lo_t[j]:
-            tq[j] = self._lo_t[j]
-        elif x > self._hi_t[j]:
-            tq[j] = self._hi_t[j]
-        else:
-            clipped = False
-        if clipped:
-            flags = StageFlag.TARGET_CLIPPED
-        if tv is None:
-            return flags
-        given = v = tv[j]
-        vmax = self._vmax[j]
-        if clipped and v != 0.0:
-            v = tv[j] = 0.0
-            flags |= StageFlag.VELOCITY_CLIPPED
-        elif not clipped:
-            if v > vmax:
-                v = tv[j] = vmax
-                flags |= StageFlag.VELOCITY_CLIPPED
-            elif v < -vmax:
-                v = tv[j] = -vmax
-                flags |= StageFlag.VELOCITY_CLIPPED
-            if v != 0.0:
-                d = _stopping_distance(abs(v), self._amax[j], self._jmax[j])
-                if (v > 0.0 and tq[j] + d > self._upper[j]) or (
-                    v < 0.0 and tq[j] - d < self._lower[j]
-                ):
-                    v = tv[j] = 0.0
-                    flags |= StageFlag.VELOCITY_CLIPPED
-        if ta is None:
-            return flags
-        a = ta[j]
-        if v != given:
-            if a != 0.0:
-                flags |= StageFlag.VELOCITY_CLIPPED
-            ta[j] = 0.0
-            return flags
-        amax, jmax = self._amax[j], self._jmax[j]
-        room = min(amax, math.sqrt(max(0.0, 2.0 * jmax * (vmax - abs(v)))))
-        room *= 1.0 - LIMIT_RTOL
-        if a > room:
-            ta[j] = room
-            flags |= StageFlag.VELOCITY_CLIPPED
-        elif a < -room:
-            ta[j] = -room
-            flags |= StageFlag.VELOCITY_CLIPPED
-        return flags
-
     def run(self, q_targets, qd_targets=None) -> tuple[np.ndarray, np.ndarray]:
         """Step through a target sequence from the current state.
 
@@ -716,16 +495,6 @@ class HardwareStage:
         return states, flags
 
 
-def _stage_result(q, qd, qdd, jerk, flags, ok, result) -> StageResult:
-    """``StageResult(...)`` without the frozen dataclass's ``__init__`` (its
-    ``object.__setattr__`` calls are a tenth of a step)."""
-    res = object.__new__(StageResult)
-    d = res.__dict__
-    d["q"], d["qd"], d["qdd"], d["jerk"] = q, qd, qdd, jerk
-    d["flags"], d["ok"], d["result"] = _FLAGS[flags], ok, result
-    return res
-
-
 def _vector(value, name: str) -> np.ndarray:
     arr = as_float_array(value, name, (7,))
     if arr.ndim != 1:
@@ -745,81 +514,3 @@ def _floats7(value, name: str) -> list:
 
 #: The native float64 dtype (an identity check; any other dtype takes the slow path).
 _F64 = np.dtype(np.float64)
-
-
-# --------------------------------------------------------------------------- check
-
-
-@dataclass(frozen=True)
-class LimitExcess:
-    """Peak joint speed, acceleration and jerk of a trajectory as fractions of the limits.
-
-    Attributes
-    ----------
-    speed, acceleration, jerk : arrays, shape (7,)
-        max over samples of ``|finite difference| / limit`` per joint (1.0: at
-        the limit; above 1: beyond it).
-    """
-
-    speed: np.ndarray
-    acceleration: np.ndarray
-    jerk: np.ndarray
-
-    @property
-    def worst(self) -> float:
-        """The largest fraction of any joint and any of the three limits."""
-        return float(max(self.speed.max(), self.acceleration.max(), self.jerk.max()))
-
-
-def limit_excess(q, dt: float, robot: Robot) -> LimitExcess:
-    r"""Check a sampled joint trajectory against the robot's speed, acceleration, jerk limits.
-
-    Backward finite differences of the samples :math:`q_n` (sample time :math:`\Delta t`):
-
-    .. math::
-
-        \dot q_n = \frac{q_n - q_{n-1}}{\Delta t},\quad
-        \ddot q_n = \frac{q_n - 2 q_{n-1} + q_{n-2}}{\Delta t^2},\quad
-        \dddot q_n = \frac{q_n - 3 q_{n-1} + 3 q_{n-2} - q_{n-3}}{\Delta t^3}.
-
-    For samples of a continuous trajectory these are weighted means of the
-    velocity, acceleration and jerk over the last one, two and three sample
-    intervals (B-spline kernels of integral 1), so a trajectory within its limits
-    scores at most 1.
-
-    Parameters
-    ----------
-    q : array, shape (N, 7)
-        Joint positions, rad, N >= 4.
-    dt : float
-        Sample time, s.
-    robot : Robot
-
-    Returns
-    -------
-    LimitExcess
-
-    Examples
-    --------
-    >>> from elbowroom import Robot
-    >>> robot = Robot.iiwa7()
-    >>> t = np.arange(100)[:, None] * 0.01
-    >>> q = 0.5 * robot.max_speed * t  # constant speed, half the limit
-    >>> ex = limit_excess(q, 0.01, robot)
-    >>> round(float(ex.speed.max()), 6), round(float(ex.acceleration.max()), 6)
-    (0.5, 0.0)
-    """
-    if not isinstance(robot, Robot):
-        raise InputError(f"robot: expected a Robot, got {type(robot).__name__}")
-    q = as_float_array(q, "q", (7,))
-    if q.ndim != 2 or len(q) < 4:
-        raise InputError(f"q: expected shape (N, 7) with N >= 4, got {q.shape}")
-    dt = positive_scalar(dt, "dt")
-    d1 = np.diff(q, axis=0)
-    d2 = np.diff(d1, axis=0)
-    d3 = np.diff(d2, axis=0)
-    return LimitExcess(
-        np.abs(d1).max(axis=0) / (dt * robot.max_speed),
-        np.abs(d2).max(axis=0) / (dt * dt * robot.max_acceleration),
-        np.abs(d3).max(axis=0) / (math.pow(dt, 3) * robot.max_jerk),
-    )

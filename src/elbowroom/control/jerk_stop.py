@@ -64,7 +64,7 @@ def _stop_segments(v: float, a: float, amax: float, jmax: float) -> tuple[float,
     signs of ``a``: the velocity change of the three pieces sums to ``-v``), and back
     at ``+j`` to 0; if :math:`a_p > a_{max}` it ramps to :math:`-a_{max}` (at ``+j``
     from an ``a`` beyond the limit, which the stage accepts within
-    :data:`~elbowroom.control.hardware.LIMIT_RTOL`), holds it for
+    :data:`~elbowroom.control.stage_limits.LIMIT_RTOL`), holds it for
     :math:`(v_1 - a_{max}^2/(2j))/a_{max}` (``v_1``
     the velocity after the first ramp) and ramps back. ``v_r == 0``: the acceleration
     ramps to 0 only.
@@ -150,7 +150,7 @@ def _stop_extrema(p: float, v: float, a: float, amax: float, jmax: float) -> tup
 def _stop_reach(vtol: float, atol: float, amax: float, jmax: float) -> float:
     """A bound on ``|position - p|`` along the stop from any ``(p, v, a)`` with
     ``|v| <= vtol`` and ``|a| <= atol`` (``atol`` >= ``amax`` by at most
-    :data:`~elbowroom.control.hardware.LIMIT_RTOL`).
+    :data:`~elbowroom.control.stage_limits.LIMIT_RTOL`).
 
     In the braking frame the speed never exceeds ``vb = vtol + atol^2 / (2 jmax)`` (the
     velocity where the acceleration crosses 0). Where the acceleration first points

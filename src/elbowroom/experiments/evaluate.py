@@ -86,7 +86,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.avoider import Avoider
-from ..control.hardware import limit_excess
+from ..control.limit_check import limit_excess
 from ..errors import InputError
 from .oracles import (
     HINDSIGHT_GRID,
@@ -143,7 +143,7 @@ MAX_WORKERS = 256
 #: their limits to 1e-12 absolute (its README), and rounding of q (~1e-16 rad) divided by
 #: dt^2 or dt^3 at 50 ms stays below 1e-11 of the iiwa's limits; measured, paper and exact
 #: through the stage peak at 1 + 1.1e-14 of the acceleration limits (30 scenarios of seed
-#: 0). hardware.LIMIT_RTOL is the same allowance for the stage's own checks.
+#: 0). stage_limits.LIMIT_RTOL is the same allowance for the stage's own checks.
 LIMIT_TOL = 1e-9
 
 
@@ -223,7 +223,7 @@ def limit_fractions(scenario: Scenario, q: np.ndarray) -> tuple[np.ndarray, np.n
     r"""Per sample, the largest joint acceleration and jerk as fractions of the limits.
 
     Backward finite differences at ``scenario.dt``, as
-    :func:`~elbowroom.control.hardware.limit_excess` (and benchmarks/hardware_avoider.py):
+    :func:`~elbowroom.control.limit_check.limit_excess` (and benchmarks/hardware_avoider.py):
     :math:`\max_j |q_{n,j} - 2 q_{n-1,j} + q_{n-2,j}| / (\Delta t^2 \ddot q_{max,j})` and
     :math:`\max_j |q_{n,j} - 3 q_{n-1,j} + 3 q_{n-2,j} - q_{n-3,j}| / (\Delta t^3
     \dddot q_{max,j})`. The first two (three) samples, where the difference is not
@@ -267,7 +267,7 @@ def metrics(scenario: Scenario, res: MethodResult, bound: MethodResult | None = 
     start from rest; the oracle bounds postures on the pose only) whose margin exceeds
     the oracle's by more than its ``bound_tol``.
     ``peak_joint_acceleration_fraction`` and ``peak_joint_jerk_fraction``:
-    :func:`~elbowroom.control.hardware.limit_excess` (0 below 4 samples);
+    :func:`~elbowroom.control.limit_check.limit_excess` (0 below 4 samples);
     ``samples_above_acceleration`` / ``samples_above_jerk``: samples whose
     :func:`limit_fractions` exceed 1 by more than :data:`LIMIT_TOL`;
     ``accel_demanded``: samples the stage flagged so (None without the stage);

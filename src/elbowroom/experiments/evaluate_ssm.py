@@ -26,7 +26,7 @@ S_p from :func:`elbowroom.ssm.separation.separation` with the element's capsule 
   ``rest_share``: samples with rate 0 (also slowed to rest).
 - ``throughput``: final progress over the nominal task time; ``lost`` = 1 - throughput.
 - joint position excursions (samples outside the limits), the peak speed and
-  acceleration fractions of :func:`elbowroom.control.hardware.limit_excess` (above 1:
+  acceleration fractions of :func:`elbowroom.control.limit_check.limit_excess` (above 1:
   beyond a limit), NaN count.
 - ``wrist_forced_loss``: the part of ``lost`` (sum of 1 - rate over samples, over N)
   at samples where the wrist-flange link alone forbids progress: a pair of that link is
@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.hardware import limit_excess
+from ..control.limit_check import limit_excess
 from ..kinematics.closed_form import IKStatus
 from ..ssm.driver import run_supervised
 from ..ssm.parameters import SSMParameters

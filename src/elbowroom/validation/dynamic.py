@@ -59,7 +59,9 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import as_float_array, positive_scalar
-from ..control.hardware import HardwareStage, StageFlag, limit_excess
+from ..control.hardware import HardwareStage
+from ..control.limit_check import limit_excess
+from ..control.stage_result import StageFlag
 from ..errors import InputError
 from ..kinematics.robot import Robot
 
@@ -109,7 +111,7 @@ class DynamicReplay:
     flange_position_error, flange_rotation_error : arrays, shape (M,)
         Achieved flange vs the reference's flange, m and rad.
     stage_flags : array of int, shape (M,), or None
-        :class:`~elbowroom.control.hardware.StageFlag` values (None without the stage).
+        :class:`~elbowroom.control.stage_result.StageFlag` values (None without the stage).
     """
 
     t: np.ndarray
