@@ -29,7 +29,7 @@ kernel                      reference
 :func:`segment_margin`      :meth:`elbowroom.safety.volume.SafetyVolume.segment_margin`
 :func:`rotation_to_clear`   :func:`elbowroom.control.algorithm1.rotation_to_clear`
 :func:`algorithm1`          :func:`elbowroom.control.algorithm1.algorithm1`
-:func:`foresee_scores`     the scoring loop of ``ExactMethod._foresee``
+:func:`foresee_scores`     the scoring loop of ``Foresight.choose``
 :func:`foresee_stops`      the foresight's stop-at-target candidates
 :func:`foresee_fit`        the foresight's shared AR coefficients (its predictor)
 :func:`foresee_predict`    the foresight's obstacle prediction from them
@@ -365,7 +365,7 @@ def link_margin_below(pts, segs, radius, r_min, r_max, floor):
 def foresee_scores(
     geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi, best_neg, best_key
 ):
-    """Scores of candidate arm-angle step sequences (``ExactMethod._foresee``).
+    """Scores of candidate arm-angle step sequences (``Foresight.choose``, control/foresight.py).
 
     Row c of ``steps`` (C, H) is summed from ``alpha0``; at sample h the margin of the
     obstacles ``horizon[h]`` (H, K, 2, 3) at the IK of ``rows`` there is taken. Returns
@@ -422,9 +422,9 @@ def foresee_scores(
 def foresee_stops(alpha0, step0, accel0, targets, lim, dv, dj, n_h):
     """Step sequences (C, n_h) braking to a stop at each of ``targets`` (C,) from the arm
     angle ``alpha0`` moving ``step0`` per sample with the step change ``accel0``: the step
-    that stops within the distance left (``control.exact._brake_step`` of ``dv``), the
+    that stops within the distance left (``control.accel_plan._brake_step`` of ``dv``), the
     change of the step within ``dv``, its change within ``dj``, the step within ``lim``
-    (``ExactMethod._foresee``'s Python ``stop_at``: the same operations in its order)."""
+    (``Foresight.choose``'s Python ``stop_at``: the same operations in its order)."""
     out = np.empty((targets.size, n_h))
     for c in range(targets.size):
         p = alpha0
@@ -445,7 +445,7 @@ def foresee_stops(alpha0, step0, accel0, targets, lim, dv, dj, n_h):
 @_jit
 def foresee_fit(frames, order, ridge, still):
     """AR coefficients (order,) shared by every coordinate of ``frames`` (n, N), oldest
-    first (``ExactMethod._foresee``; numpy reference ``control.exact._ar_fit_numpy``).
+    first (``Foresight.choose``; numpy reference ``control.foresight._ar_fit_numpy``).
 
     Least squares of y[t] ~ sum_i c_i y[t-1-i] over t = order .. n-1, y the
     coordinates minus their window means, through the normal equations with ``ridge``
@@ -527,7 +527,7 @@ def foresee_predict(frames, coef, n_ahead, max_step):
     """The next ``n_ahead`` rows (n_ahead, N) of ``frames`` (n, N), oldest first, by the
     AR recursion with ``coef`` (p,) on the de-meaned coordinates; every point (three
     consecutive coordinates) at most ``max_step`` * h from its last position at row h
-    (numpy reference ``control.exact._ar_predict_numpy``)."""
+    (numpy reference ``control.foresight._ar_predict_numpy``)."""
     n, n_x = frames.shape
     p = coef.size
     mu = np.zeros(n_x)
