@@ -20,6 +20,11 @@ from .fastarcs_sets import FILES
 # The constants are the reference modules' own (one definition each); numba freezes
 # them into the machine code, and make_jit keys the cache on their values and FILES.
 _jit = make_jit(globals(), FILES)
+# The per-cell term evaluations (_terms_at, _terms, _cell_terms: array views per call)
+# are compiled into their callers: exact_sets on the paper run's calls 51-54 -> 43-44 us
+# (per-call minimum over 15 passes). Inlining the scalar blocks below them as well
+# (_cone_phi_min, _phi_at, _quad_roots) gained nothing and took 7 min to compile.
+_inline = make_jit(globals(), FILES, inline=True)
 
 
 # --------------------------------------------------------------------------- clearance
@@ -91,7 +96,7 @@ ALL_TERMS = 7
 PAIR_TERMS = 63
 
 
-@_jit
+@_inline
 def _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask, out, o):
     """The three terms of element ``k`` at the arm angle of (cos, sin) = (``ca``, ``sa``).
 
@@ -124,7 +129,7 @@ def _terms_at(el, k, ca, sa, ew, l1, l2, r_min, r_max, mask, out, o):
     return best
 
 
-@_jit
+@_inline
 def _terms(el, k, alpha, ew, l1, l2, r_min, r_max, mask, out):
     """The terms of ``clearance._segment_phi`` (element ``k``, one arm angle).
 
@@ -271,7 +276,7 @@ def _table(geom, f, segs, partner, l_phi):
     return True, el, lips, masks, ew, l1, l2
 
 
-@_jit
+@_inline
 def _cell_terms(el, k, mask, ca, sa, ew, l1, l2, r_lo, r_hi, out):
     """The terms of element ``k`` (``mask``: 6 bits, :func:`_terms`) at the arm angle of
     (cos, sin) = (``ca``, ``sa``) into ``out`` (6,); returns their minimum."""
