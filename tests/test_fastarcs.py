@@ -23,11 +23,13 @@ from elbowroom.safety.arcs import TWO_PI, ArcSet
 from elbowroom.safety.volume import SafetyVolume
 
 try:
-    from elbowroom._kernels import fastarcs as FA
+    import numba  # noqa: F401
 except ImportError as exc:  # pragma: no cover - depends on the environment
     FA = None
     NUMBA_MISSING = f"numba is not importable ({exc}); install the extra elbowroom[fast]"
-else:
+else:  # numba is there: a kernel module that does not import is a failure, not a skip
+    from elbowroom._kernels import fastarcs as FA
+
     NUMBA_MISSING = ""
 
 needs_numba = pytest.mark.skipif(FA is None, reason=NUMBA_MISSING or "numba available")
@@ -402,6 +404,9 @@ def test_component_and_nearest_examples():
 
 #: Cases of the all-elements branch and bound against the per-element one.
 N_UNION_CASES = 300
+#: Rounding of a clearance term evaluated at one arm angle (m): a few operations on
+#: coordinates of about a metre.
+EXACT_TERMS = 1e-12
 
 
 def _kernel_args(pose, segs, tol, required, radius, predicted):
@@ -461,6 +466,58 @@ def test_union_kernel_is_the_intersection_of_the_element_sets():
         seen["partial"] += 0 < n and not ArcSet._from_canonical(clear).is_full
     assert seen["partial"] > 50 and seen["pairs"] > 50 and seen["crowd"] > 50
     assert seen["empty"] > 10 and seen["full"] > 50
+
+
+@needs_numba
+def test_screen_skips_only_terms_that_clear_everywhere():
+    """screen_masks' cleared bits: each such term is at least the stated bound at every
+    arm angle of a fine grid (the kernel's own term evaluation); far elements are
+    dropped whole; the set is the per-element intersection with them (no skip there)."""
+    from elbowroom._kernels import fastarcs_bounds as FB
+
+    rng = np.random.default_rng(20261225)
+    alphas = np.linspace(-math.pi, math.pi, 721)
+    cleared = dropped = 0
+    for case in range(120):
+        pose, obst, _, tol, required, _ = _random_case(rng)
+        segs = np.ascontiguousarray(F._fast_obstacles(FA, obst))
+        # far and mid-range elements beside the case's own: 0.2-1.5 m from the base
+        far = rng.normal(size=(6, 2, 3))
+        far *= rng.uniform(0.2, 1.5, (6, 1, 1)) / np.linalg.norm(far, axis=2, keepdims=True)
+        segs = np.ascontiguousarray(np.concatenate([segs, far + np.array([0.0, 0.0, 0.5])]))
+        k = len(segs)
+        radius = rng.uniform(0.0, 0.05, k) if case % 2 else np.zeros(k)
+        predicted = segs + rng.normal(size=(k, 1, 3)) * 0.05 * (case % 3 == 0)
+        args = _kernel_args(pose, segs, tol, required, radius, np.ascontiguousarray(predicted))
+        geom, flange, _, _, r_min, r_max, l_phi, _, partner = args
+        ok, el, _, masks, ew, l1, l2 = FB._table(geom, flange, segs, partner, l_phi)
+        if not ok:
+            continue
+        r_lo, r_hi = r_min + radius, r_max + radius
+        before = masks.copy()
+        n_dropped = FB.screen_masks(geom, flange, segs, partner, masks, r_lo, r_hi)
+        assert n_dropped == int((masks == 0).sum()), case
+        assert np.all(masks & ~before == 0), case  # bits are only cleared
+        out = np.empty(6)
+        for j in range(k):
+            gone = before[j] & ~masks[j]
+            if not gone:
+                continue
+            cleared += 1
+            slope = abs(r_hi[j] - r_lo[j]) / min(l1, l2)
+            floor = FB.SCREEN_MARGIN / (2.0 * (1.0 + slope)) - EXACT_TERMS
+            for a in alphas:
+                FB._cell_terms(el, j, gone, math.cos(a), math.sin(a), ew, l1, l2, r_lo[j],
+                               r_hi[j], out)  # fmt: skip
+                for bit in range(6):
+                    if gone & (1 << bit):
+                        assert out[bit] >= floor, (case, j, bit, a, out[bit])
+        dropped += n_dropped
+        status, clear, _ = FA.union_clearance(*args)
+        ref_status, _, _, ref_clear, _ = FA.clearance(*args)
+        assert status == ref_status == 0, case
+        np.testing.assert_array_equal(clear, _proper(ref_clear), err_msg=f"case {case}")
+    assert cleared >= 200 and dropped >= 100, (cleared, dropped)
 
 
 @needs_numba

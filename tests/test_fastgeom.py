@@ -61,11 +61,13 @@ T_TOL = 1e-6
 R_MIN, R_MAX = 0.1, 0.2
 
 try:
-    fg.get_backend("numba")  # imports numba (compiles nothing yet)
-    HAVE_NUMBA, NO_NUMBA_REASON = True, ""
+    import numba  # noqa: F401
 except ImportError as exc:
     HAVE_NUMBA = False
     NO_NUMBA_REASON = f"numba half skipped: numba not importable (optional extra 'fast'): {exc}"
+else:  # numba is there: a kernel module that does not import is a failure, not a skip
+    fg.get_backend("numba")  # imports the kernel modules (compiles nothing yet)
+    HAVE_NUMBA, NO_NUMBA_REASON = True, ""
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason=NO_NUMBA_REASON)
 
 ROBOT = Robot.iiwa7()

@@ -458,9 +458,11 @@ def _ar_backends():
 
     out = [("numpy", _ar_fit_numpy, _ar_predict_numpy)]
     try:
-        from elbowroom._kernels import fastgeom_numba as fg
+        import numba  # noqa: F401
     except ImportError:  # pragma: no cover - numba is a test dependency
         return out
+    from elbowroom._kernels import fastgeom_numba as fg  # a broken kernel fails here
+
     return [*out, ("numba", fg.foresee_fit, fg.foresee_predict)]
 
 

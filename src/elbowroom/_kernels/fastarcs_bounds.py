@@ -276,6 +276,79 @@ def _table(geom, f, segs, partner, l_phi):
     return True, el, lips, masks, ew, l1, l2
 
 
+#: Certified clearance (m) an element's position must have at every arm angle, by the
+#: distance bounds of :func:`screen_masks`, for the branch and bound to skip its terms.
+#: Its terms are then at least SCREEN_MARGIN / (2 (1 + |k|)) (|k| the cone's radius
+#: slope), about 1e-7 m, where their rounding is about 1e-15: they could never rule a
+#: cell out, so skipping them leaves the certified set as it is, bit for bit.
+SCREEN_MARGIN = 1e-6
+
+
+@_inline
+def _seg_point(segs, k, p):
+    """Distance from the point ``p`` (3 floats) to segment ``k`` of ``segs`` (K, 2, 3)."""
+    a0, a1, a2 = segs[k, 0, 0], segs[k, 0, 1], segs[k, 0, 2]
+    dx, dy, dz = segs[k, 1, 0] - a0, segs[k, 1, 1] - a1, segs[k, 1, 2] - a2
+    dd = dx * dx + dy * dy + dz * dz
+    t = 0.0
+    if dd > 0.0:
+        t = ((p[0] - a0) * dx + (p[1] - a1) * dy + (p[2] - a2) * dz) / dd
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    ex, ey, ez = a0 + t * dx - p[0], a1 + t * dy - p[1], a2 + t * dz - p[2]
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@_jit
+def screen_masks(geom, f, segs, partner, masks, r_lo, r_hi):
+    r"""Clear the term bits (``masks`` of :func:`_table`, in place) of the solids that
+    an element's position clears at every arm angle; returns how many elements are
+    left with no term (the branch and bound then never evaluates them).
+
+    With the elbow E on its circle (centre C, radius rho, at ``axial`` along the
+    shoulder-wrist axis u from S, the wrist W at ``length``), every upper-arm axis
+    S-E lies in the ball of centre S + (axial/2) u and radius sqrt(axial^2/4 +
+    rho^2), every forearm axis E-W in the ball of centre S + ((axial + length)/2) u
+    and radius sqrt(((length - axial)/2)^2 + rho^2), and |X - E| >= |X - C| - rho.
+    A cone term max(radial - r(s), -s, s - L) is at least m / (2 (1 + |k|)) at every
+    point at least r_big + m from its axis segment (r_big the larger of its two radii,
+    k its slope; beyond an end -s or s - L takes over where the extrapolated radius
+    could grow), and the sphere term |X - E| - r_hi at least m where |X - C| - rho >=
+    r_hi + m: with m = SCREEN_MARGIN the bit is cleared. ``r_lo``, ``r_hi`` (K,) the
+    radii of :func:`_refine_all`; ``masks`` bits 3-5 are the predicted positions'.
+    """
+    ok, ps, pw, u, centre, radius, _, _ = _circle(geom, f)
+    if not ok:
+        return 0
+    wx, wy, wz = pw[0] - ps[0], pw[1] - ps[1], pw[2] - ps[2]
+    length = math.sqrt(wx * wx + wy * wy + wz * wz)
+    axial = (centre[0] - ps[0]) * u[0] + (centre[1] - ps[1]) * u[1] + (centre[2] - ps[2]) * u[2]
+    m1 = np.empty(3)
+    m2 = np.empty(3)
+    for i in range(3):
+        m1[i] = ps[i] + 0.5 * axial * u[i]
+        m2[i] = ps[i] + 0.5 * (axial + length) * u[i]
+    big1 = math.sqrt(0.25 * axial * axial + radius * radius)
+    half = 0.5 * (length - axial)
+    big2 = math.sqrt(half * half + radius * radius)
+    dropped = 0
+    for k in range(segs.shape[0]):
+        r_big = max(r_lo[k], r_hi[k]) + SCREEN_MARGIN
+        r_sph = r_hi[k] + SCREEN_MARGIN
+        for side in range(2):
+            if side == 1 and masks[k] < 8:
+                continue  # no predicted position of its own
+            src = segs if side == 0 else partner
+            shift = 3 * side
+            if _seg_point(src, k, m1) - big1 >= r_big:
+                masks[k] &= ~(1 << shift)
+            if _seg_point(src, k, m2) - big2 >= r_big:
+                masks[k] &= ~(2 << shift)
+            if _seg_point(src, k, centre) - radius >= r_sph:
+                masks[k] &= ~(4 << shift)
+        dropped += masks[k] == 0
+    return dropped
+
+
 @_inline
 def _cell_terms(el, k, mask, ca, sa, ew, l1, l2, r_lo, r_hi, out):
     """The terms of element ``k`` (``mask``: 6 bits, :func:`_terms`) at the arm angle of

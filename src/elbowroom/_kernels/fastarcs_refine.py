@@ -15,7 +15,15 @@ import numpy as np
 from ..kinematics._ik_core import UNREACHABLE
 from ..safety.clearance import CERT_SLACK
 from ._jit import make_jit
-from .fastarcs_bounds import ALL_TERMS, PAIR_TERMS, _cell_terms, _table, _terms, finite
+from .fastarcs_bounds import (
+    ALL_TERMS,
+    PAIR_TERMS,
+    _cell_terms,
+    _table,
+    _terms,
+    finite,
+    screen_masks,
+)
 from .fastarcs_sets import (
     BAD_OBSTACLE,
     COARSE_BITS,
@@ -516,6 +524,8 @@ def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, part
     for k in range(n_elem):
         r_lo[k] = r_min + seg_radius[k]
         r_hi[k] = r_max + seg_radius[k]
+    # the solids an element clears at every arm angle: their terms are never evaluated
+    screen_masks(geom, f, segs, partner, masks, r_lo, r_hi)
     cells = np.empty((16, 2), dtype=np.int64)
     cells, n = _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells)
     fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
