@@ -210,11 +210,13 @@ SEGMENTS = (1, 4, 16, 32, 64, 100)
 SEGMENTS_NO_STAGE = (32, 64)
 
 
-def _exact_segments(ctx: Context, k: int, preview: bool, stage: bool = True) -> Bench:
+def _exact_segments(
+    ctx: Context, k: int, preview: bool, stage: bool = True, reach: tuple = (0.05, 0.4)
+) -> Bench:
     """The exact step on the paper's task with the paper's 4 arm segments plus random
-    segments near the arm (seeded), K in total; with the task's preview or without;
-    with the hardware stage (the default) or without (``stage``: the feasible sets and
-    their fallbacks without the stage's planning and foresight)."""
+    segments near the arm (seeded; shifted ``reach`` m), K in total; with the task's
+    preview or without; with the hardware stage (the default) or without (``stage``:
+    the feasible sets and their fallbacks without the stage's planning and foresight)."""
     from elbowroom.control.avoider import Avoider
     from elbowroom.experiments.scenarios import paper_experiment
 
@@ -228,7 +230,7 @@ def _exact_segments(ctx: Context, k: int, preview: bool, stage: bool = True) -> 
         # around the same arm, moving with it.
         src = rng.integers(0, 4, size=extra)
         shift = rng.normal(size=(extra, 3))
-        shift *= rng.uniform(0.05, 0.4, (extra, 1)) / np.linalg.norm(shift, axis=1, keepdims=True)
+        shift *= rng.uniform(*reach, (extra, 1)) / np.linalg.norm(shift, axis=1, keepdims=True)
         crowd = sc.obstacles[:, src] + shift[None, :, None, :]
         obst = np.concatenate([base, crowd], axis=1)
     else:
@@ -246,6 +248,8 @@ def _exact_segments(ctx: Context, k: int, preview: bool, stage: bool = True) -> 
         return av.step(pose, segs, t, preview=pv)
 
     note = f"paper task, K={k}, preview {'on' if preview else 'off'}"
+    if reach != (0.05, 0.4):
+        note += f", {extra} segments {reach[0]}-{reach[1]} m away"
     return Bench(step, args, 1, note=note + ("" if stage else ", hardware_stage=False"))
 
 
@@ -265,6 +269,13 @@ def _register_segments():
             return _exact_segments(ctx, k, False, stage=False)
 
         register(name, repeat=1000 if k <= 32 else 300)(setup)
+    # A person's far parts (head, torso, legs; another robot): fastarcs' screen skips them.
+    name = "elbowroom Avoider.step, exact, K=32 (28 far), preview off, no hardware stage"
+
+    def far(ctx):
+        return _exact_segments(ctx, 32, False, stage=False, reach=(0.6, 1.2))
+
+    register(name, repeat=1000)(far)
 
 
 _register_segments()
