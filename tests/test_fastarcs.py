@@ -521,6 +521,24 @@ def test_screen_skips_only_terms_that_clear_everywhere():
 
 
 @needs_numba
+def test_screen_of_every_element_leaves_the_full_circle():
+    # Every element 2 m away: all dropped before the branch and bound (none left in it).
+    from elbowroom._kernels import fastarcs_bounds as FB
+
+    pose = ROBOT.fk(np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]))
+    segs = np.array([[[2.0, 0.0, 0.3], [2.0, 0.5, 0.3]], [[0.0, -2.0, 1.0], [0.3, -2.0, 1.0]]])
+    args = _kernel_args(pose, segs, 1e-4, 0.0, np.zeros(2), segs)
+    geom, flange, _, _, r_min, r_max, l_phi, _, _ = args
+    masks = FB._table(geom, flange, segs, segs, l_phi)[3]
+    assert FB.screen_masks(geom, flange, segs, segs, masks, np.full(2, r_min),
+                           np.full(2, r_max)) == 2  # fmt: skip
+    assert masks.tolist() == [0, 0]
+    status, clear, n = FA.union_clearance(*args)
+    assert status == 0 and n == 1 and clear.tolist() == [[-math.pi, math.pi]]
+    np.testing.assert_array_equal(clear, FA.clearance(*args)[3])
+
+
+@needs_numba
 def test_union_kernel_degenerate_inputs():
     q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0])
     pose = ROBOT.fk(q)

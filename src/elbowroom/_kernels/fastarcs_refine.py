@@ -501,6 +501,25 @@ def _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells):
 
 
 @_jit
+def _active(el, lips, masks, r_lo, r_hi):
+    """The rows of :func:`_refine_all`'s arguments of the elements with a term left
+    (``masks != 0``), in their order: the same decisions, without visiting the others
+    at every cell."""
+    n_elem = masks.shape[0]
+    keep = np.flatnonzero(masks)
+    n = keep.shape[0]
+    el2 = np.empty((2 * n, el.shape[1]))
+    lips2 = np.empty(2 * n)
+    for i in range(n):
+        k = keep[i]
+        el2[i] = el[k]
+        el2[n + i] = el[n_elem + k]
+        lips2[i] = lips[k]
+        lips2[n + i] = lips[n_elem + k]
+    return el2, lips2, masks[keep], r_lo[keep], r_hi[keep]
+
+
+@_jit
 def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, partner):
     """The intersection of :func:`clearance`'s element arcs, without the element arcs.
 
@@ -524,8 +543,10 @@ def union_clearance(geom, f, segs, seg_radius, r_min, r_max, l_phi, levels, part
     for k in range(n_elem):
         r_lo[k] = r_min + seg_radius[k]
         r_hi[k] = r_max + seg_radius[k]
-    # the solids an element clears at every arm angle: their terms are never evaluated
-    screen_masks(geom, f, segs, partner, masks, r_lo, r_hi)
+    # the solids an element clears at every arm angle: their terms are never evaluated,
+    # and the elements left with none are left out of the branch and bound
+    if screen_masks(geom, f, segs, partner, masks, r_lo, r_hi):
+        el, lips, masks, r_lo, r_hi = _active(el, lips, masks, r_lo, r_hi)
     cells = np.empty((16, 2), dtype=np.int64)
     cells, n = _refine_all(el, lips, masks, ew, l1, l2, r_lo, r_hi, levels, cells)
     fine = float(np.int64(1) << (COARSE_BITS + SPLIT_BITS * levels))
