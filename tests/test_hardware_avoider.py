@@ -617,8 +617,8 @@ def test_stop_candidates_brake_to_their_targets():
 
 def test_foresee_scores_stop_rows_that_cannot_win():
     # The scoring kernel with a best key to beat chooses the row, with its key, that the
-    # full scores choose (the caller's rule: the smaller (count, -worst) tuple, ties keep
-    # the earlier); rows stopped early get (H + 1, inf) and could not have won.
+    # full scores choose (the caller's rule: the smaller (count, depth, -worst) tuple, ties
+    # keep the earlier); rows stopped early get (H + 1, inf, inf) and could not have won.
     fg = pytest.importorskip("elbowroom._kernels.fastgeom_numba", reason="numba not installed")
     kern = fg.foresee_scores
     sc = paper_experiment()
@@ -633,8 +633,13 @@ def test_foresee_scores_stop_rows_that_cannot_win():
         radius = np.zeros(horizon.shape[1])
         args = (robot.geometry, np.ascontiguousarray(sc.poses[k]), int(sc.config), alpha0,
                 steps, horizon, radius, sv.r_min, sv.r_max, -4.0, 4.0)  # fmt: skip
-        full = list(zip(*(x.tolist() for x in kern(*args, h + 1, np.inf)), strict=True))
-        best0 = (int(rng.integers(0, 4)), float(rng.uniform(-0.2, 0.2)))
+        full = list(zip(*(x.tolist() for x in kern(*args, h + 1, np.inf, np.inf)), strict=True))
+        # (a depth of 0 half the time: then the worst margin decides)
+        best0 = (
+            int(rng.integers(0, 4)),
+            float(rng.choice([0.0, rng.uniform(0.0, 0.2)])),
+            float(rng.uniform(-0.2, 0.2)),
+        )
         cut = list(zip(*(x.tolist() for x in kern(*args, *best0)), strict=True))
 
         def choose(keys, best=best0):
@@ -648,7 +653,7 @@ def test_foresee_scores_stop_rows_that_cannot_win():
         best = best0
         for f, c in zip(full, cut, strict=True):
             if c != f:
-                assert c == (h + 1, np.inf) and not f < best
+                assert c == (h + 1, np.inf, np.inf) and not f < best
                 stopped_any = True
             best = min(best, f)
     assert stopped_any  # the early stop was exercised

@@ -363,29 +363,33 @@ def link_margin_below(pts, segs, radius, r_min, r_max, floor):
 
 @_jit
 def foresee_scores(
-    geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi, best_neg, best_key
-):
+    geom, rows, config, alpha0, steps, horizon, radius, r_min, r_max, lo, hi, best_neg,
+    best_depth, best_key
+):  # fmt: skip
     """Scores of candidate arm-angle step sequences (``Foresight.choose``, control/foresight.py).
 
     Row c of ``steps`` (C, H) is summed from ``alpha0``; at sample h the margin of the
     obstacles ``horizon[h]`` (H, K, 2, 3) at the IK of ``rows`` there is taken. Returns
-    the negative margins counted (C,) and minus the worst margin (C,); H + 1 and inf
-    where an angle leaves [lo, hi] or is unreachable (the same key as the Python loop).
+    the negative margins counted (C,), the summed depth of those margins (C,), m, and
+    minus the worst margin (C,), m; H + 1, inf and inf where an angle leaves [lo, hi] or
+    is unreachable (the same key as the Python loop).
 
-    (``best_neg``, ``best_key``) is the best key so far (the caller's, before row 0);
-    rows are taken in order and the best is kept as the caller keeps it (the smaller
-    tuple wins, ties keep the earlier). A row whose count already exceeds the best
-    count, or equals it with a worst margin already no better, cannot win (its count
-    only grows, its worst margin only falls): it stops there and gets H + 1 and inf. So
-    the row the caller chooses, and its key, are those of the full computation; pass
-    H + 1 and inf to score every row in full.
+    (``best_neg``, ``best_depth``, ``best_key``) is the best key so far (the caller's,
+    before row 0); rows are taken in order and the best is kept as the caller keeps it
+    (the smaller tuple wins, ties keep the earlier). A row whose key already compares
+    no smaller than the best on the terms that can only grow cannot win (its count, its
+    depth and minus its worst margin only grow): it stops there and gets H + 1, inf and
+    inf. So the row the caller chooses, and its key, are those of the full computation;
+    pass H + 1, inf and inf to score every row in full.
     """
     n_c, n_h = steps.shape
     neg = np.zeros(n_c, np.int64)
+    deep = np.empty(n_c)
     key = np.empty(n_c)
     for c in range(n_c):
         a = alpha0
         count = 0
+        depth = 0.0
         worst = np.inf
         bad = False
         for h in range(n_h):
@@ -397,25 +401,35 @@ def foresee_scores(
             if status == UNREACHABLE:
                 bad = True
                 break
-            # Only a margin below max(0, worst) changes the count or the worst margin.
+            # Only a margin below max(0, worst) changes the count, the depth or the worst
+            # margin.
             floor = max(0.0, worst)
             m = link_margin_below(key_points(geom, q), horizon[h], radius, r_min, r_max, floor)
             if m < 0.0:
                 count += 1
+                depth -= m
             worst = min(worst, m)
-            # Cannot win: its count only grows and its worst margin only falls.
-            if count > best_neg or (count == best_neg and -worst >= best_key):
+            # Cannot win: its count, its depth and minus its worst margin only grow.
+            if count > best_neg or (
+                count == best_neg
+                and (depth > best_depth or (depth == best_depth and -worst >= best_key))
+            ):
                 bad = True
                 break
         if bad:
             neg[c] = n_h + 1
+            deep[c] = np.inf
             key[c] = np.inf
         else:
             neg[c] = count
+            deep[c] = depth
             key[c] = -worst
-            if count < best_neg or (count == best_neg and -worst < best_key):
-                best_neg, best_key = count, -worst
-    return neg, key
+            if count < best_neg or (
+                count == best_neg
+                and (depth < best_depth or (depth == best_depth and -worst < best_key))
+            ):
+                best_neg, best_depth, best_key = count, depth, -worst
+    return neg, deep, key
 
 
 @_jit

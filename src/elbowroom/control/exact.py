@@ -28,8 +28,9 @@ a braking.
 Where the planned step is predicted to meet an obstacle within FORESEE_STEPS samples
 (each element predicted by a linear (autoregressive) model fitted to its last
 FORESEE_WINDOW frames, at most FORESEE_MAX_SPEED fast), the step of the jerk-limited
-candidate motion with the fewest predicted negative margins inside the elbow's
-joint-limit arc is taken instead (:meth:`Foresight.choose
+candidate motion with the fewest predicted negative margins (then the smallest summed
+depth of them, then the best worst margin) inside the elbow's joint-limit arc is taken
+instead (:meth:`Foresight.choose
 <elbowroom.control.foresight.Foresight.choose>`, flag ``"foreseen"``).
 The candidates hold an acceleration or brake to a stop at one of FORESEE_TARGETS arm
 angles spread over the reachable part of that arc.

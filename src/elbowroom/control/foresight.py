@@ -1,6 +1,7 @@
 r"""The exact method's foresight (with the hardware stage): predict the obstacles, and where
 the planned step meets one, take the step of the jerk-limited candidate motion with the
-fewest predicted negative margins inside the elbow's joint-limit arc (flag ``"foreseen"``).
+fewest predicted negative margins (then the smallest summed depth of them, then the best
+worst margin) inside the elbow's joint-limit arc (flag ``"foreseen"``).
 
 :class:`Foresight` holds the predictor's state; an
 :class:`~elbowroom.control.exact.ExactMethod` with ``plan_acceleration`` holds one and
@@ -153,8 +154,9 @@ class Foresight:
         planned acceleration (:func:`~elbowroom.control.accel_plan._brake_step`), under the
         same acceleration and jerk bounds. A candidate that leaves ``within`` (the
         joint-limit arc the elbow is in, unwrapped bounds) or an unreachable arm angle
-        is out. The key is (negative samples, -worst margin), at the current target
-        pose; ties keep ``step``.
+        is out. The key is (negative samples, their summed depth, -worst margin), at the
+        current target pose; ties keep ``step`` (and, among the candidates, the earlier
+        one).
 
         Parameters
         ----------
@@ -204,29 +206,46 @@ class Foresight:
             rad = np.zeros(segs.shape[0]) if radius is None else np.asarray(radius, float)
             hz = np.ascontiguousarray(horizon)
 
-            def scores(cands, best=(FORESEE_STEPS + 1, math.inf)):
+            def scores(cands, best=(FORESEE_STEPS + 1, math.inf, math.inf)):
                 # ``best``: the key to beat; rows that cannot beat it stop early (their
-                # key is then (H + 1, inf): the same choice as the full scores).
-                neg, key = kern(geom, rows, int(cfg), float(alpha_prev), np.asarray(cands),
-                                hz, rad, float(sv.r_min), float(sv.r_max), float(lo_j),
-                                float(hi_j), int(best[0]), float(best[1]))  # fmt: skip
-                return list(zip(neg.tolist(), key.tolist(), strict=True))
+                # key is then (H + 1, inf, inf): the same choice as the full scores).
+                neg, deep, key = kern(geom, rows, int(cfg), float(alpha_prev),
+                                      np.asarray(cands), hz, rad, float(sv.r_min),
+                                      float(sv.r_max), float(lo_j), float(hi_j),
+                                      int(best[0]), float(best[1]), float(best[2]))  # fmt: skip
+                return list(zip(neg.tolist(), deep.tolist(), key.tolist(), strict=True))
         else:
             scores = None
 
+        # The key (count, summed depth of the negative margins, -worst margin): the
+        # depth before the worst margin. Measured, exact with preview and the stage
+        # (benchmarks/hardware_avoider.py --price), share of negative margins with
+        # (count, -worst) / (count, depth) / this key: scenarios 0-199 8.01 / 7.82 /
+        # 7.91 %, 200-399 11.71 / 11.64 / 11.47 %, 0-999 9.25 / 9.14 / 9.15 % (without
+        # the stage 7.67, 11.09, 8.69 %); samples at a joint limit 445 / 520 / 533,
+        # 1149 / 840 / 1292, 3145 / 3245 / 3802. (count, depth) alone takes the first
+        # candidate that is predicted clear, however close it passes: on the obstacle
+        # accelerating head-on (tests/test_hardware_avoider.py) it let the margin fall to
+        # -161 mm (-173 mm without any foresight). Also on 0-199: the depth below 10 or
+        # 20 mm instead of 0 7.95 / 7.98 %, negatives counted 0.9^h at sample h 7.93 %;
+        # a count of margins below 10, 20 or 40 mm (worst-margin tie break) 7.97, 7.88,
+        # 7.97 % with 564, 765, 1127 samples at a joint limit (noise ~0.1-0.15 pp per 200
+        # scenarios, paired; 0.06 pp on 0-999).
         def score(steps):
-            a, neg, worst = alpha_prev, 0, math.inf
+            a, neg, depth, worst = alpha_prev, 0, 0.0, math.inf
             for s, obst in zip(steps, horizon, strict=True):
                 a += s
                 if not lo_j <= a <= hi_j:
-                    return (FORESEE_STEPS + 1, math.inf)
+                    return (FORESEE_STEPS + 1, math.inf, math.inf)
                 q, st = fast.ik(geom, flange, a, cfg)
                 if st == _k.IKStatus.UNREACHABLE:
-                    return (FORESEE_STEPS + 1, math.inf)
+                    return (FORESEE_STEPS + 1, math.inf, math.inf)
                 m, _ = fast.margins(geom, q, obst, sv.r_min, sv.r_max, radius)
-                neg += m < 0.0
+                if m < 0.0:
+                    neg += 1
+                    depth -= m
                 worst = min(worst, m)
-            return (neg, -worst)
+            return (neg, depth, -worst)
 
         def ramp(target):
             s, a, out = prev_step, a0, []
