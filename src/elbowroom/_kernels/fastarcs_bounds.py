@@ -16,6 +16,7 @@ from ..kinematics._ik_core import REACH_TOL, SINGULAR_TOL
 from ..safety.clearance import _DEN_TINY as DEN_TINY
 from ._jit import make_jit
 from .fastarcs_sets import FILES
+from .fastgeom_numba import closest_on_segment
 
 # The constants are the reference modules' own (one definition each); numba freezes
 # them into the machine code, and make_jit keys the cache on their values and FILES.
@@ -286,15 +287,14 @@ SCREEN_MARGIN = 1e-6
 
 @_inline
 def _seg_point(segs, k, p):
-    """Distance from the point ``p`` (3 floats) to segment ``k`` of ``segs`` (K, 2, 3)."""
-    a0, a1, a2 = segs[k, 0, 0], segs[k, 0, 1], segs[k, 0, 2]
-    dx, dy, dz = segs[k, 1, 0] - a0, segs[k, 1, 1] - a1, segs[k, 1, 2] - a2
-    dd = dx * dx + dy * dy + dz * dz
-    t = 0.0
-    if dd > 0.0:
-        t = ((p[0] - a0) * dx + (p[1] - a1) * dy + (p[2] - a2) * dz) / dd
-        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-    ex, ey, ez = a0 + t * dx - p[0], a1 + t * dy - p[1], a2 + t * dz - p[2]
+    """Distance from the point ``p`` (3,) to segment ``k`` of ``segs`` (K, 2, 3), at
+    fastgeom_numba's closest point (a segment shorter than its ZERO_LENGTH_SQ: its start,
+    off by at most that length, far below SCREEN_MARGIN)."""
+    a, b = segs[k, 0], segs[k, 1]
+    t = closest_on_segment(p, a, b)
+    ex = a[0] + t * (b[0] - a[0]) - p[0]
+    ey = a[1] + t * (b[1] - a[1]) - p[1]
+    ez = a[2] + t * (b[2] - a[2]) - p[2]
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
