@@ -76,6 +76,21 @@ def as_float_array(value: object, name: str, tail: tuple[int, ...]) -> np.ndarra
     return arr
 
 
+def joint_trajectory(value: object, name: str, min_samples: int) -> np.ndarray:
+    """Coerce ``value`` to a finite float64 array of joint vectors, shape (N, 7) with
+    N >= ``min_samples``.
+
+    Raises
+    ------
+    InputError
+        As :func:`as_float_array`, or if it is not 2-D or has fewer samples.
+    """
+    q = as_float_array(value, name, (7,))
+    if q.ndim != 2 or len(q) < min_samples:
+        raise InputError(f"{name}: expected shape (N, 7) with N >= {min_samples}, got {q.shape}")
+    return q
+
+
 def as_pose(value: object, name: str = "pose") -> np.ndarray:
     """Coerce to homogeneous transforms of shape ``(..., 4, 4)`` and check them."""
     pose = as_float_array(value, name, (4, 4))

@@ -73,36 +73,40 @@ class _DigestCache(FunctionCache):
 _CACHE_WARNED: list[bool] = []
 
 
-def make_jit(namespace: dict, files=DEPENDENCIES, *, inline: bool = False):
+def make_jit(namespace: dict, files=DEPENDENCIES):
     """The decorator ``jit(fn)`` for the kernels of the module whose globals are
     ``namespace`` (call it after the module's imports and constants).
 
     ``jit(fn)`` is ``numba.njit(**OPTIONS)(fn)`` cached on disk under the key of
-    numba plus :func:`digest` (``namespace``, ``files``). With ``inline``, ``fn`` is
-    also compiled into every kernel that calls it (numba's ``inline="always"``, at
-    the level of numba's IR) instead of being called: for the small geometry blocks
-    called per obstacle element, whose call costs several times their arithmetic
-    (array views passed as structs, reference counts); the results are the same
-    operations, bit for bit. Called from Python it is an ordinary kernel.
+    numba plus :func:`digest` (``namespace``, ``files``). ``jit.inline(fn)``, under the
+    same key, also compiles ``fn`` into every kernel that calls it (numba's
+    ``inline="always"``, at the level of numba's IR) instead of calling it: for the
+    small geometry blocks called per obstacle element, whose call costs several times
+    their arithmetic (array views passed as structs, reference counts); the results
+    are the same operations, bit for bit. Called from Python it is an ordinary kernel.
     """
     key = digest(namespace, files)
-    options = {**OPTIONS, "inline": "always"} if inline else OPTIONS
 
-    def jit(fn):
-        dispatcher = numba.njit(**options)(fn)
-        try:
-            dispatcher._cache = _DigestCache(fn, key)
-        except RuntimeError as exc:  # no writable cache folder anywhere
-            if not _CACHE_WARNED:
-                from . import KernelCacheWarning
+    def compile_with(options):
+        def decorate(fn):
+            dispatcher = numba.njit(**options)(fn)
+            try:
+                dispatcher._cache = _DigestCache(fn, key)
+            except RuntimeError as exc:  # no writable cache folder anywhere
+                if not _CACHE_WARNED:
+                    from . import KernelCacheWarning
 
-                _CACHE_WARNED.append(True)
-                warnings.warn(
-                    f"numba kernels compile in memory in every process: {exc}"
-                    " (set NUMBA_CACHE_DIR to a writable folder)",
-                    KernelCacheWarning,
-                    stacklevel=2,
-                )
-        return dispatcher
+                    _CACHE_WARNED.append(True)
+                    warnings.warn(
+                        f"numba kernels compile in memory in every process: {exc}"
+                        " (set NUMBA_CACHE_DIR to a writable folder)",
+                        KernelCacheWarning,
+                        stacklevel=2,
+                    )
+            return dispatcher
 
+        return decorate
+
+    jit = compile_with(OPTIONS)
+    jit.inline = compile_with({**OPTIONS, "inline": "always"})
     return jit

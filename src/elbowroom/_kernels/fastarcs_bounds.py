@@ -25,7 +25,7 @@ _jit = make_jit(globals(), FILES)
 # are compiled into their callers: exact_sets on the paper run's calls 51-54 -> 43-44 us
 # (per-call minimum over 15 passes). Inlining the scalar blocks below them as well
 # (_cone_phi_min, _phi_at, _quad_roots) gained nothing and took 7 min to compile.
-_inline = make_jit(globals(), FILES, inline=True)
+_inline = _jit.inline
 
 
 # --------------------------------------------------------------------------- clearance

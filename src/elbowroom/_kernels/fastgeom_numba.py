@@ -66,7 +66,7 @@ MARGIN_BOUND_SLACK = 1e-9
 # The constants above (the reference modules' own, one definition each, and this one);
 # numba freezes them into the machine code, and make_jit keys the cache on their values.
 _jit = make_jit(globals())
-_inline = make_jit(globals(), inline=True)
+_inline = _jit.inline
 
 
 # --------------------------------------------------------------------------- kinematics

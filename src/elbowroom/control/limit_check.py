@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import as_float_array, positive_scalar
+from .._checks import joint_trajectory, positive_scalar
 from ..errors import InputError
 from ..kinematics.robot import Robot
 
@@ -78,9 +78,7 @@ def limit_excess(q, dt: float, robot: Robot) -> LimitExcess:
     """
     if not isinstance(robot, Robot):
         raise InputError(f"robot: expected a Robot, got {type(robot).__name__}")
-    q = as_float_array(q, "q", (7,))
-    if q.ndim != 2 or len(q) < 4:
-        raise InputError(f"q: expected shape (N, 7) with N >= 4, got {q.shape}")
+    q = joint_trajectory(q, "q", 4)
     dt = positive_scalar(dt, "dt")
     d1 = np.diff(q, axis=0)
     d2 = np.diff(d1, axis=0)

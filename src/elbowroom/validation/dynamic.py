@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import as_float_array, positive_scalar
+from .._checks import as_float_array, joint_trajectory, positive_scalar
 from ..control.hardware import HardwareStage
 from ..control.limit_check import limit_excess
 from ..control.stage_result import StageFlag
@@ -213,9 +213,7 @@ def dynamic_replay(
     robot = Robot.iiwa14() if robot is None else robot
     if not isinstance(robot, Robot):
         raise InputError(f"robot: expected a Robot, got {type(robot).__name__}")
-    q = as_float_array(q, "q", (7,))
-    if q.ndim != 2 or len(q) < 2:
-        raise InputError(f"q: expected shape (N, 7) with N >= 2, got {q.shape}")
+    q = joint_trajectory(q, "q", 2)
     dt = positive_scalar(dt, "dt")
     k = round(dt / PHYSICS_DT)
     if k < 1 or abs(k * PHYSICS_DT - dt) > RATE_RTOL * dt:

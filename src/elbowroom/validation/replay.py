@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import as_float_array, positive_scalar
+from .._checks import as_float_array, joint_trajectory, positive_scalar
 from ..errors import InputError
 from ..kinematics.robot import URDF_LINK7_OFFSET, Robot
 from .outputs import write_outputs
@@ -294,9 +294,7 @@ def replay(
 
     _require_pybullet()
     robot = Robot.iiwa14() if robot is None else robot
-    q = as_float_array(q, "q", (7,))
-    if q.ndim != 2 or len(q) == 0:
-        raise InputError(f"q: expected shape (N, 7) with N >= 1, got {q.shape}")
+    q = joint_trajectory(q, "q", 1)
     dt = positive_scalar(dt, "dt")
     radius = positive_scalar(capsule_radius, "capsule_radius")
     if not isinstance(substeps, int | np.integer) or substeps < 1:
