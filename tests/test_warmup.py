@@ -157,3 +157,26 @@ def test_cli_warmup_without_numba(monkeypatch, capsys):
     monkeypatch.setattr(kernels, "numba_available", lambda: False)
     assert main(["warmup", "--quiet"]) == EXIT_USER_ERROR
     assert "numba is not installed; nothing to compile" in capsys.readouterr().err
+
+
+@needs_numba
+def test_warmup_scores_the_foresights_candidates(monkeypatch):
+    """The synthetic run's steady part reaches the foresight's candidate scoring (the
+    interpreter has run that path before the first step), in every pass."""
+    import elbowroom.control.foresight as fs
+    from elbowroom.control import warmup
+
+    kern = fs._foresee_kernel()
+    sizes: list[int] = []
+
+    def counted(*args):
+        sizes.append(len(args[4]))
+        return kern(*args)
+
+    monkeypatch.setattr(fs, "_foresee_kernel", lambda: counted)
+    sc = paper_experiment(n_samples=10)
+    av = _avoider(sc, "exact")
+    sizes.clear()
+    av.warmup()
+    assert warmup.WARMUP_PASSES >= 2
+    assert sum(n > 1 for n in sizes) >= warmup.WARMUP_PASSES, sizes

@@ -15,12 +15,16 @@ up again when the method changes):
 * the preview check (poses passing near a wrist singularity, with a preview: the
   batch IK and the backward recursion);
 * the speed guard (a pose jump that must be limited), an unreachable pose (the hold);
-* the exact method's foresight: its predictor and stop candidates are called directly
-  (:func:`~elbowroom.control.foresight.warm_foresight`; the synthetic run changes its
-  element count too often for the predictor's window to fill).
+* the exact method's foresight: a second part of the run keeps one element closing
+  on the elbow, so the predictor's window fills and the candidates are scored; its
+  predictor and stop candidates are also called directly
+  (:func:`~elbowroom.control.foresight.warm_foresight`) with both layouts of the fit.
 
-The twin's results are discarded; the avoider itself is untouched. Afterwards the
-first step of a run costs what any step costs (``benchmarks``: "first step").
+The run is made :data:`WARMUP_PASSES` times, each with a fresh twin: the first loads
+the kernels, the second finds the processor's caches warm for the step's own code
+and data. The twins' results are discarded; the avoider itself is untouched.
+Afterwards the first step of a run costs what any step costs (``benchmarks``:
+"first step").
 """
 
 from __future__ import annotations
@@ -36,6 +40,17 @@ __all__ = ["WARMUP_STEPS", "warm_up"]
 #: Steps of the synthetic run: enough for the filter to move the arm angle and for
 #: the preview's horizon to pass the singularity.
 WARMUP_STEPS = 24
+#: Passes of the synthetic run, each with a fresh twin. The first loads (or compiles)
+#: every kernel: numba's cache is megabytes read and linked, which leaves the
+#: processor's caches full of the loading. The second runs the step's code and data in
+#: the steady state, so the avoider's first step finds them warm. Measured on the paper
+#: experiment (exact method, fresh processes, warm numba cache): first step 710-880 us
+#: against a median step of 380-470 us with one pass, 340-500 us with two; the second
+#: pass adds about 50 ms to the construction.
+WARMUP_PASSES = 2
+#: Steps of the synthetic run's second part, one element closing on the elbow
+#: (the foresight's predictor needs FORESEE_MIN_FRAMES frames of one element count).
+STEADY_STEPS = 20
 
 #: The synthetic run's base posture (rad): an ordinary iiwa posture in front of the
 #: robot, with the wrist near its singularity (q6 small) for the preview path.
@@ -81,6 +96,18 @@ def _run(twin, robot) -> None:
             twin.step(pose, obst, preview=poses[i + 1 : i + 8])
         except ElbowroomError:
             pass
+    # A person's forearm closing on the elbow at a steady element count: the exact
+    # method's foresight fills its predictor's window and scores its candidates, so
+    # the interpreter has run (and specialized) that path too before the first step.
+    twin.reset()
+    for i in range(STEADY_STEPS):
+        k = i % n
+        s = 0.3 - 0.25 * i / STEADY_STEPS
+        obst = np.stack([np.stack([elbow[k] + s * side[k], wrist[k] + (s + 0.05) * side[k]])])
+        try:
+            twin.step(poses[k], obst, preview=poses[k + 1 : k + 8])
+        except ElbowroomError:
+            pass
 
 
 def warm_up(avoider) -> float:
@@ -96,15 +123,16 @@ def warm_up(avoider) -> float:
 
     t0 = time.perf_counter()
     robot = avoider.robot
-    twin = Avoider.__new__(Avoider)
-    twin.robot = robot
     settings = avoider.settings
-    twin._set(Avoider._build(robot, settings), settings)
-    twin._fast = avoider._fast
-    twin.reset()
-    _run(twin, robot)
-    if avoider.method == "exact":
-        from .foresight import warm_foresight
+    for _ in range(WARMUP_PASSES):
+        twin = Avoider.__new__(Avoider)
+        twin.robot = robot
+        twin._set(Avoider._build(robot, settings), settings)
+        twin._fast = avoider._fast
+        twin.reset()
+        _run(twin, robot)
+        if avoider.method == "exact":
+            from .foresight import warm_foresight
 
-        warm_foresight()
+            warm_foresight()
     return time.perf_counter() - t0
