@@ -463,7 +463,10 @@ def _ar_backends():
         return out
     from elbowroom._kernels import fastgeom_numba as fg  # a broken kernel fails here
 
-    return [*out, ("numba", fg.foresee_fit, fg.foresee_predict)]
+    def fit(frames, *args):  # every column
+        return fg.foresee_fit(frames, np.arange(frames.shape[1]), *args)
+
+    return [*out, ("numba", fit, fg.foresee_predict)]
 
 
 def _sinusoids(n, start=0):
@@ -535,6 +538,30 @@ def test_ar_kernels_match_their_numpy_references():
         c0, c1 = fit0(f, order, 1e-9, 1e-9), fit1(f, order, 1e-9, 1e-9)
         # (ill-conditioned coefficients differ more than the predictions they make)
         assert pred1(f, c1, 12, 0.1) == pytest.approx(pred0(f, c0, 12, 0.1), abs=AR_TOL)
+
+
+def test_ar_fit_kernel_reads_the_fit_columns_in_place():
+    """The compiled fit on a subset of the columns (the foresight's FORESEE_FIT_POINTS of
+    8 points) is the fit of their copy, bitwise, and the reference's to the rounding."""
+    try:
+        from elbowroom._kernels import fastgeom_numba as fg
+    except ImportError:  # pragma: no cover - numba is a test dependency
+        pytest.skip("numba not installed")
+    from elbowroom.control.foresight import _ar_fit_numpy, _fit_columns
+
+    rng = np.random.default_rng(11)
+    t = np.arange(80, dtype=float)[:, None] * 0.05
+    frames = rng.uniform(-1, 1, 24) + 0.2 * np.sin(2 * np.pi * t / rng.uniform(1, 3, 24))
+    cols = _fit_columns(8)
+    assert cols.tolist() == [0, 1, 2, 6, 7, 8, 15, 16, 17, 21, 22, 23]
+    assert _fit_columns(2).tolist() == list(range(6))  # few points: all of them
+    sub = np.ascontiguousarray(frames[:, cols])
+    inplace = fg.foresee_fit(frames, cols, 14, 1e-9, 1e-9)
+    copied = fg.foresee_fit(sub, np.arange(12), 14, 1e-9, 1e-9)
+    assert np.array_equal(inplace, copied)
+    ref = _ar_fit_numpy(sub, 14, 1e-9, 1e-9)
+    pred = fg.foresee_predict(frames, inplace, 12, 0.1)
+    assert pred == pytest.approx(fg.foresee_predict(frames, ref, 12, 0.1), abs=AR_TOL)
 
 
 def test_predictor_window_fills_and_restarts_on_a_new_element_count():

@@ -457,48 +457,70 @@ def foresee_stops(alpha0, step0, accel0, targets, lim, dv, dj, n_h):
 
 
 @_jit
-def foresee_fit(frames, order, ridge, still):
-    """AR coefficients (order,) shared by every coordinate of ``frames`` (n, N), oldest
-    first (``Foresight.choose``; numpy reference ``control.foresight._ar_fit_numpy``).
+def foresee_fit(frames, cols, order, ridge, still):
+    """AR coefficients (order,) shared by the coordinates ``cols`` (int array) of
+    ``frames`` (n, N), oldest first (``Foresight.choose``; numpy reference
+    ``control.foresight._ar_fit_numpy`` on ``frames[:, cols]``).
 
     Least squares of y[t] ~ sum_i c_i y[t-1-i] over t = order .. n-1, y the
     coordinates minus their window means, through the normal equations with ``ridge``
     times their mean diagonal added (Cholesky). All zero where the coordinates' rms
     motion about their means is at most ``still`` (m): a window that does not move.
+    Every sum is taken in the order of the definition (means over t, products over the
+    coordinates, normal equations over t), the independent sums side by side.
     """
-    n, n_x = frames.shape
+    n = frames.shape[0]
+    n_x = cols.size
     p = order
-    y = np.empty((n_x, n))  # coordinate-major: the lag loop below reads it in order
+    mu = np.zeros(n_x)
+    for t in range(n):
+        for j in range(n_x):
+            mu[j] += frames[t, cols[j]]
     for j in range(n_x):
-        mu = 0.0
-        for t in range(n):
-            mu += frames[t, j]
-        mu /= n
-        for t in range(n):
-            y[j, t] = frames[t, j] - mu
-    # lag[l, u] = <y[u], y[u - l]> (l = 0..p, u >= l); the normal equations are sums of
+        mu[j] /= n
+    y = np.empty((n, n_x))  # time-major: the products below read rows in order
+    for t in range(n):
+        for j in range(n_x):
+            y[t, j] = frames[t, cols[j]] - mu[j]
+    # lag[u, l] = <y[u], y[u - l]> (l = 0..p, u >= l); the normal equations are sums of
     # them over ranges of u: g[i, k] (k >= i) over u = p-1-i .. n-2-i at lag k - i, the
-    # right side rhs[i] over u = p .. n-1 at lag i + 1.
-    # (the lags innermost: independent sums, not one chain of dependent additions)
+    # right side rhs[i] over u = p .. n-1 at lag i + 1. Four lags at a time: four
+    # independent sums over the coordinates.
     lag = np.zeros((n, p + 1))
     for u in range(n):
         top = min(p, u)
-        for j in range(n_x):
-            yj = y[j, u]
-            for lg in range(top + 1):
-                lag[u, lg] += yj * y[j, u - lg]
+        lg = 0
+        while lg + 3 <= top:
+            s0 = s1 = s2 = s3 = 0.0
+            for j in range(n_x):
+                x = y[u, j]
+                s0 += x * y[u - lg, j]
+                s1 += x * y[u - lg - 1, j]
+                s2 += x * y[u - lg - 2, j]
+                s3 += x * y[u - lg - 3, j]
+            lag[u, lg], lag[u, lg + 1], lag[u, lg + 2], lag[u, lg + 3] = s0, s1, s2, s3
+            lg += 4
+        while lg <= top:
+            s0 = 0.0
+            for j in range(n_x):
+                s0 += y[u, j] * y[u - lg, j]
+            lag[u, lg] = s0
+            lg += 1
     g = np.zeros((p, p))
+    acc = np.zeros(p)
+    for i in range(p):  # row i: its sums share the range of u
+        w = p - i
+        for d in range(w):
+            acc[d] = 0.0
+        for u in range(p - 1 - i, n - 1 - i):
+            for d in range(w):
+                acc[d] += lag[u, d]
+        for d in range(w):
+            g[i, i + d] = acc[d]
     rhs = np.zeros(p)
-    for i in range(p):
-        for k in range(i, p):
-            a = 0.0
-            for u in range(p - 1 - i, n - 1 - i):
-                a += lag[u, k - i]
-            g[i, k] = a
-        b = 0.0
-        for u in range(p, n):
-            b += lag[u, i + 1]
-        rhs[i] = b
+    for u in range(p, n):
+        for i in range(p):
+            rhs[i] += lag[u, i + 1]
     for i in range(p):
         for k in range(i):
             g[i, k] = g[k, i]
@@ -545,23 +567,28 @@ def foresee_predict(frames, coef, n_ahead, max_step):
     n, n_x = frames.shape
     p = coef.size
     mu = np.zeros(n_x)
-    for j in range(n_x):
-        for t in range(n):
+    for t in range(n):  # the sums over t, the coordinates side by side
+        for j in range(n_x):
             mu[j] += frames[t, j]
+    for j in range(n_x):
         mu[j] /= n
     buf = np.empty((p + n_ahead, n_x))  # de-meaned rows, oldest first
     for i in range(p):
         for j in range(n_x):
             buf[i, j] = frames[n - p + i, j] - mu[j]
     out = np.empty((n_ahead, n_x))
+    acc = np.empty(n_x)
     for h in range(n_ahead):
         r = p + h
         for j in range(n_x):
-            s = 0.0
-            for i in range(p):
-                s += coef[i] * buf[r - 1 - i, j]
-            buf[r, j] = s
-            out[h, j] = s + mu[j]
+            acc[j] = 0.0
+        for i in range(p):  # each coordinate's sum over i in order, side by side
+            c = coef[i]
+            for j in range(n_x):
+                acc[j] += c * buf[r - 1 - i, j]
+        for j in range(n_x):
+            buf[r, j] = acc[j]
+            out[h, j] = acc[j] + mu[j]
         cap = max_step * (h + 1)
         for q in range(n_x // 3):
             dx = out[h, 3 * q] - frames[n - 1, 3 * q]

@@ -364,14 +364,13 @@ def _ar_horizon(frames, compiled, dt, shape):
     order = min(FORESEE_ORDER, frames.shape[0] - FORESEE_MIN_FRAMES // 2)
     step = FORESEE_MAX_SPEED * dt
     kern = _predict_kernels() if compiled else None
-    fit = frames
+    # The coefficients are shared: a few points fit them (the kernel reads the columns
+    # in place, the reference takes them as a copy).
     cols = _fit_columns(frames.shape[1] // 3)
-    if cols is not None:  # the coefficients are shared: a few points fit them
-        fit = frames[:, cols]
     if kern is not None:
-        coef = kern[0](fit, order, FORESEE_RIDGE, FORESEE_STILL)
+        coef = kern[0](frames, cols, order, FORESEE_RIDGE, FORESEE_STILL)
     else:
-        coef = _ar_fit_numpy(fit, order, FORESEE_RIDGE, FORESEE_STILL)
+        coef = _ar_fit_numpy(frames[:, cols], order, FORESEE_RIDGE, FORESEE_STILL)
     if kern is not None:
         out = kern[1](frames, coef, FORESEE_STEPS, step)
     else:
@@ -382,11 +381,12 @@ def _ar_horizon(frames, compiled, dt, shape):
 
 
 @functools.cache
-def _fit_columns(points: int):
-    """The coordinates (int array) of the FORESEE_FIT_POINTS end points spread over
-    ``points`` that the predictor's fit uses, or None where it uses them all."""
+def _fit_columns(points: int) -> np.ndarray:
+    """The coordinates (int64 array) of the end points that the predictor's fit uses:
+    FORESEE_FIT_POINTS of them spread over ``points``, or all of them where there are
+    no more."""
     if points <= FORESEE_FIT_POINTS:
-        return None
+        return np.arange(3 * points, dtype=np.int64)
     pick = np.linspace(0, points - 1, FORESEE_FIT_POINTS).round().astype(np.int64)
     return (3 * pick[:, None] + np.arange(3)).ravel()
 
@@ -411,7 +411,7 @@ def warm_foresight() -> None:
     n = FORESEE_WINDOW
     t = np.arange(n, dtype=float)[:, None]
     # One segment (the fit takes every point) and four (the fit takes FORESEE_FIT_POINTS
-    # of them: a fancy-indexed copy, another array layout for numba).
+    # of them).
     for k in (1, 4):
         frames = np.sin(0.1 * t + np.arange(6.0 * k)) * 0.2  # k segments moving: (n, 6 k)
         _ar_horizon(frames, True, 0.05, (k, 2, 3))
