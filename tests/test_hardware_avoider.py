@@ -684,3 +684,74 @@ def test_foresee_scores_stop_rows_that_cannot_win():
                 stopped_any = True
             best = min(best, f)
     assert stopped_any  # the early stop was exercised
+
+
+# ------------------------------------------------- the acceleration guard's elbow short cut
+
+
+def _paper_records(method, n=400):
+    """(q bytes, alpha_f, flags) of the first ``n`` steps of the paper experiment."""
+    sc = paper_experiment(n_samples=n)
+    av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, method, preferred=sc.preferred,
+                 config=sc.config)  # fmt: skip
+    out = []
+    for i in range(n):
+        r = av.step(sc.poses[i], sc.obstacles[i])
+        out.append((r.q.tobytes(), r.alpha_f, r.flags))
+    return out
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_elbow_shortcut_changes_nothing(monkeypatch, method):
+    """Where the pose's own elbow joint leaves the acceleration box (the paper task
+    asks A4, which no arm angle changes, for more: "accel_demanded"), the guard returns without the
+    search, as the search would: the same commands, bit for bit; and the short cut is
+    taken on that run."""
+    import importlib.util
+
+    if importlib.util.find_spec("numba") is None:
+        pytest.skip("numba not installed (the short cut needs the compiled search)")
+    taken = []
+    real = AccelGuard._elbow_outside
+
+    def counted(self, q, box):
+        out = real(self, q, box)
+        taken.append(out)
+        return out
+
+    monkeypatch.setattr(AccelGuard, "_elbow_outside", lambda self, q, box: False)
+    without = _paper_records(method)
+    monkeypatch.setattr(AccelGuard, "_elbow_outside", counted)
+    with_ = _paper_records(method)
+    assert sum(taken) > 20
+    assert with_ == without
+    assert any("accel_demanded" in f for _, _, f in with_)
+
+
+def test_elbow_outside_unwraps_and_clips_as_the_search():
+    """_elbow_outside on hand-made joints: inside, outside, a turn away from the last
+    command (unwrapped back), beyond the joint limit (clipped first); False without
+    the compiled search."""
+    robot = Robot.iiwa7()
+    guard = AccelGuard(robot, 0.05, 0)
+    if guard._fastdp is None:
+        pytest.skip("numba not installed")
+    last = np.array([0.1, 0.5, 0.0, -1.2, 0.0, 0.3, 0.0])
+    guard.push(last)
+    lo, hi = np.full(7, -np.inf), np.full(7, np.inf)
+    lo[3], hi[3] = -1.25, -1.15
+    box = (lo, hi)
+    q = last.copy()
+    assert not guard._elbow_outside(q, box)
+    q[3] = -1.3
+    assert guard._elbow_outside(q, box)
+    q[3] = -1.2 + 2.0 * np.pi  # a whole turn away: unwrapped to -1.2, inside
+    assert not guard._elbow_outside(q, box)
+    q[3] = -2.4  # outside [-2.3, -2.0] itself, but clipped to the limit -2.094: inside
+    lo[3], hi[3] = -2.3, -2.0
+    assert robot.lower[3] > -2.3
+    assert not guard._elbow_outside(q, box)
+    hi[3] = -2.2  # the clipped joint outside
+    assert guard._elbow_outside(q, box)
+    guard._fastdp = None
+    assert not guard._elbow_outside(q, box)

@@ -78,6 +78,8 @@ ACCEL_SEARCH_POINTS = 20
 BISECTIONS = 30
 
 _UNREACHABLE = int(_k.IKStatus.UNREACHABLE)
+#: The elbow joint A4 (index 3): the IK computes it from the pose alone.
+_ELBOW = 3
 
 
 class AccelGuard:
@@ -338,15 +340,23 @@ class AccelGuard:
             def ik(a):
                 return _k.ik_scalar(geom, rows, a, cfg)
 
+        raw: list = [None]  # the last reachable IK's joints as solved (before unwrapping)
+
         def solve(a):
             qa, st = ik(a)
             if st == _UNREACHABLE:
                 return None, st, np.inf
+            raw[0] = qa
             qa = continuous(np.asarray(qa))
             return qa, st, excess(qa)
 
         anchor = 2.0 * alpha_prev - alpha_prev2
         q_a, st_a, e_a = solve(anchor)
+        if e_a > 0.0 and st_a != _UNREACHABLE and self._elbow_outside(raw[0], box):
+            # The elbow joint is the pose's alone (the same bits at every arm angle):
+            # outside the box here, outside at every candidate of the search, which
+            # would find none (the same return, without the search).
+            return alpha_f, q, status, False, False
         if e_a > 0.0:
             h = ACCEL_SEARCH / ACCEL_SEARCH_POINTS
             cands = anchor + h * np.arange(-ACCEL_SEARCH_POINTS, ACCEL_SEARCH_POINTS + 1)
@@ -380,6 +390,23 @@ class AccelGuard:
             alpha, qa, st = anchor, q_a, st_a
         filt.replace_output(alpha)
         return alpha, qa, st, True, True
+
+    def _elbow_outside(self, q_raw, box) -> bool:
+        """True when the elbow joint (A4, index 3) of ``q_raw`` (the compiled IK's joints,
+        not unwrapped) lies outside ``box`` after :meth:`_scan`'s unwrapping and clipping
+        (``fastdp.accel_scan``'s operations on one joint). The IK computes A4 from the
+        pose alone (the law of cosines), so the search's every candidate has these bits
+        and would fail on it. False without the compiled search (the numpy search's IK
+        may round A4 differently)."""
+        if self._fastdp is None:
+            return False
+        x = float(q_raw[_ELBOW])
+        jump = x - float(self.last_q[_ELBOW])
+        if abs(jump) > math.pi:
+            x = x - 2.0 * math.pi * float(np.rint(jump / (2.0 * math.pi)))
+        lo, hi = self._lower[_ELBOW], self._upper[_ELBOW]
+        x = lo if x < lo else hi if x > hi else x
+        return not float(box[0][_ELBOW]) <= x <= float(box[1][_ELBOW])
 
     def _bisect(self, flange, anchor, alpha_f, last, plain, box) -> float | None:
         """The bisection of :meth:`limit` compiled (``fastdp.accel_bisect``): the share of
