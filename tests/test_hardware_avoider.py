@@ -755,3 +755,57 @@ def test_elbow_outside_unwraps_and_clips_as_the_search():
     assert guard._elbow_outside(q, box)
     guard._fastdp = None
     assert not guard._elbow_outside(q, box)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_speed_guard_elbow_shortcut_changes_nothing(monkeypatch, compiled):
+    """Where the pose's own elbow joint steps faster than its limit (the paper task, about
+    a quarter of its samples), the speed guard skips the arm-angle search, which would
+    find none: the same commands, bit for bit, compiled and with the plain-float IK."""
+    import elbowroom._kernels as kernels
+    from elbowroom.control.speed_guard import SpeedGuard
+
+    if compiled and kernels.load("fastdp") is None:
+        pytest.skip("numba not installed")
+    if not compiled:  # the guards' plain-float IK (the step's geometry stays compiled)
+        for name in ("fastik", "fastdp"):
+            monkeypatch.setitem(kernels._LOADED, name, (None, ImportError("no numba")))
+    n = 300 if compiled else 120
+    real = SpeedGuard._elbow_too_fast
+    taken = []
+
+    def counted(self, q):
+        out = real(self, q)
+        taken.append(out)
+        return out
+
+    monkeypatch.setattr(SpeedGuard, "_elbow_too_fast", lambda self, q: False)
+    without = _paper_records("paper", n)
+    monkeypatch.setattr(SpeedGuard, "_elbow_too_fast", counted)
+    with_ = _paper_records("paper", n)
+    assert sum(taken) > 10
+    assert with_ == without
+
+
+def test_speed_guard_elbow_too_fast_branches():
+    """_elbow_too_fast on hand-made joints: within, beyond the limit, a turn away (left to
+    the search); False where the scan would use another compiled loop."""
+    robot = Robot.iiwa7()
+    from elbowroom.control.speed_guard import SpeedGuard
+
+    guard = SpeedGuard(robot, 0.05, 0)
+    if guard._fastdp is None:
+        pytest.skip("numba not installed")
+    last = np.array([0.1, 0.5, 0.0, -1.2, 0.0, 0.3, 0.0])
+    guard.last_q = last
+    step = robot.max_speed[3] * 0.05
+    q = last.copy()
+    q[3] += 0.5 * step
+    assert not guard._elbow_too_fast(q)
+    q[3] = last[3] + 1.5 * step
+    assert guard._elbow_too_fast(q)
+    q[3] = last[3] + 2.0 * np.pi  # a turn: the search's general way decides
+    assert not guard._elbow_too_fast(q)
+    q[3] = last[3] + 1.5 * step
+    guard._fastdp = None
+    assert not guard._elbow_too_fast(q)

@@ -78,8 +78,6 @@ ACCEL_SEARCH_POINTS = 20
 BISECTIONS = 30
 
 _UNREACHABLE = int(_k.IKStatus.UNREACHABLE)
-#: The elbow joint A4 (index 3): the IK computes it from the pose alone.
-_ELBOW = 3
 
 
 class AccelGuard:
@@ -400,13 +398,13 @@ class AccelGuard:
         may round A4 differently)."""
         if self._fastdp is None:
             return False
-        x = float(q_raw[_ELBOW])
-        jump = x - float(self.last_q[_ELBOW])
+        x = float(q_raw[_k.ELBOW_JOINT])
+        jump = x - float(self.last_q[_k.ELBOW_JOINT])
         if abs(jump) > math.pi:
             x = x - 2.0 * math.pi * float(np.rint(jump / (2.0 * math.pi)))
-        lo, hi = self._lower[_ELBOW], self._upper[_ELBOW]
+        lo, hi = self._lower[_k.ELBOW_JOINT], self._upper[_k.ELBOW_JOINT]
         x = lo if x < lo else hi if x > hi else x
-        return not float(box[0][_ELBOW]) <= x <= float(box[1][_ELBOW])
+        return not float(box[0][_k.ELBOW_JOINT]) <= x <= float(box[1][_k.ELBOW_JOINT])
 
     def _bisect(self, flange, anchor, alpha_f, last, plain, box) -> float | None:
         """The bisection of :meth:`limit` compiled (``fastdp.accel_bisect``): the share of

@@ -180,7 +180,10 @@ class SpeedGuard:
             # wrist singularity a small change of alpha turns q1/q3 or q5/q7 quickly):
             # the admissible arm angle nearest the requested one within
             # SPEED_SEARCH, if any. If none, the pose itself asks for the speed.
-            anchor = self._anchor(rows, alpha_prev, alpha_f, excess, ik)
+            # Where the elbow joint alone is too fast, the search would find none: the
+            # IK computes it from the pose alone (the same bits at every arm angle).
+            too_fast = st_lo != _k.IKStatus.UNREACHABLE and self._elbow_too_fast(q_lo)
+            anchor = None if too_fast else self._anchor(rows, alpha_prev, alpha_f, excess, ik)
             if anchor is None:
                 # The pose itself asks for the speed: do not add to it by moving alpha.
                 if excess(q_lo) < excess(q):
@@ -192,6 +195,18 @@ class SpeedGuard:
         filt.replace_output(alpha_lim)
         q_lim, st_lim = ik(alpha_lim)
         return alpha_lim, self.continuous(np.asarray(q_lim)), st_lim, True
+
+    def _elbow_too_fast(self, q) -> bool:
+        """True when the elbow joint (A4, index 3) of the IK's joints ``q`` (7,), not
+        unwrapped, steps from the last command by more than its limit: then every arm
+        angle's joints do (the IK's A4 depends on the pose alone, and the search's
+        candidates are solved by the same compiled core, or by the same plain-float
+        function), so :meth:`_anchor` would return None. A step of more than pi (a turn
+        to unwrap) is left to the search."""
+        if self._fastik is not None and self._fastdp is None:
+            return False  # the batched scan's IK: another compiled loop
+        d = abs(float(q[_k.ELBOW_JOINT]) - self._last_list[_k.ELBOW_JOINT])
+        return d <= math.pi and d / self._step_limit[_k.ELBOW_JOINT] > 1.0
 
     def _bisect(self, ik, anchor, alpha_f, excess) -> float:
         """The largest fraction of the step from ``anchor`` to ``alpha_f`` within the

@@ -109,6 +109,7 @@ from . import _ik_core as _core
 from ._ik_core import fk_core as _fk_core  # the one forward kinematics (plain and compiled)
 
 __all__ = [
+    "ELBOW_JOINT",
     "ELBOW_UP",
     "REACH_TOL",
     "SINGULAR_TOL",
@@ -126,6 +127,10 @@ __all__ = [
 
 #: Default global configuration: shoulder q2 > 0, elbow q4 < 0, wrist q6 > 0.
 ELBOW_UP = 2
+#: Index of the elbow joint A4: the IK computes it from the pose alone (the law of
+#: cosines on the shoulder-wrist distance), so it has the same bits at every arm angle
+#: (the speed and acceleration guards rely on that).
+ELBOW_JOINT = 3
 
 # The tolerances and status codes are defined once, in the IK core (their reasons there).
 REACH_TOL = _core.REACH_TOL
