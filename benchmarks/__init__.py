@@ -139,6 +139,9 @@ class Result:
     note: str = ""
     skipped: str | None = None
     evaluation: dict = field(default_factory=dict)
+    #: Median (s) of the reference call (ssik's seeded IK) timed in blocks alternating
+    #: with this case's (:func:`run_case`'s ``reference``), or NaN without one.
+    ref_median: float = math.nan
 
     @property
     def median_item(self) -> float:
@@ -162,6 +165,7 @@ class Result:
             "median_per_item_s": _num(self.median_item),
             "p99_per_item_s": _num(self.p99_item),
             "note": self.note,
+            "ssik_seeded_in_loop_median_s": _num(self.ref_median),
             **{k: _num(v) if isinstance(v, float) else v for k, v in self.evaluation.items()},
         }
 
@@ -170,14 +174,25 @@ def _num(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+#: Calls per block when a case alternates with the reference (:func:`run_case`).
+REFERENCE_BLOCK = 32
+
+
 def run_case(
     case: Case,
     ctx: Context,
     *,
     max_seconds: float = 3.0,
     warmup: int | None = None,
+    reference: Bench | None = None,
 ) -> Result:
-    """Set up, warm up, time and evaluate one case (never raises for a skip)."""
+    """Set up, warm up, time and evaluate one case (never raises for a skip).
+
+    With a ``reference`` (ssik's seeded IK), blocks of REFERENCE_BLOCK timed calls of
+    the case alternate with blocks of the reference's calls, and the reference's median
+    is kept (``Result.ref_median``): the ratio of the two is then measured at the same
+    moments, which a machine whose speed drifts between cases (this 2-core machine: up
+    to 1.5x within one run) does not bias."""
     res = Result(case.name, case.group)
     try:
         bench = case.setup(ctx)
@@ -195,6 +210,9 @@ def run_case(
         fn(*args[i % k])
     clock = time.perf_counter_ns
     times = np.empty(repeat)
+    ref_times: list[int] = []
+    if reference is not None:
+        ref_fn, ref_args = reference.fn, list(reference.args)
     deadline = time.perf_counter() + max_seconds
     n = 0
     for i in range(repeat):
@@ -203,8 +221,16 @@ def run_case(
         fn(*a)
         times[i] = clock() - t0
         n += 1
+        if reference is not None and i % REFERENCE_BLOCK == REFERENCE_BLOCK - 1:
+            for j in range(REFERENCE_BLOCK):
+                b = ref_args[(len(ref_times) + j) % len(ref_args)]
+                t0 = clock()
+                ref_fn(*b)
+                ref_times.append(clock() - t0)
         if not ctx.quick and (i & 63) == 63 and time.perf_counter() > deadline and n >= 30:
             break
+    if ref_times:
+        res.ref_median = float(np.median(ref_times)) * 1e-9
     t = times[:n] * 1e-9
     res.n_calls = n
     res.median = float(np.median(t))

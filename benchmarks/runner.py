@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import tempfile
 import time
+from pathlib import Path
 
 from . import CASES, Context, Result, machine_info, run_case
 from . import cases as _cases  # noqa: F401 - registers elbowroom's cases
@@ -44,7 +47,9 @@ def _ratios(results: list[Result]) -> dict[str, dict]:
     for r in results:
         d = {}
         if r.skipped is None:
-            if ssik is not None:
+            if math.isfinite(r.ref_median):  # ssik timed in blocks alternating with r's
+                d["speedup_vs_ssik_seeded"] = r.ref_median / r.median_item
+            elif ssik is not None:
                 d["speedup_vs_ssik_seeded"] = ssik.median_item / r.median_item
             if ours is not None and r.group == "peer":
                 d["time_vs_ours_single"] = r.median_item / ours.median_item
@@ -135,13 +140,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-seconds", type=float, default=3.0,
                     help="time budget per case for the timed loop (default 3)")  # fmt: skip
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-interleave", dest="interleave", action="store_false",
+                    help="time every case alone; the ratios then use ssik's own row "
+                         "(default: ssik's seeded IK alternates with each case)")  # fmt: skip
     args = ap.parse_args(argv)
     ctx = Context(quick=args.quick, seed=args.seed)
     selected = [c for c in CASES.values() if not args.only or any(t in c.name for t in args.only)]
     machine = machine_info()
     t0 = time.perf_counter()
-    results = [run_case(c, Context(quick=ctx.quick, seed=ctx.seed), max_seconds=args.max_seconds)
-               for c in selected]  # fmt: skip
+    reference = _reference(ctx) if args.interleave else None
+    results = [
+        run_case(c, Context(quick=ctx.quick, seed=ctx.seed), max_seconds=args.max_seconds,
+                 reference=None if c.name == SSIK_SEEDED else reference)
+        for c in selected
+    ]  # fmt: skip
     ratios = _ratios(results)
     targets = _targets(ratios)
     print_report(machine, results, ratios, targets)
@@ -158,6 +170,34 @@ def main(argv: list[str] | None = None) -> int:
                 for n, need, got, ok in targets
             ],
         }
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
+        _write_json(args.json, doc)
     return 0
+
+
+def _reference(ctx: Context):
+    """ssik's seeded case (the ratios' reference) set up once, or None without ssik."""
+    from . import Skip
+
+    case = CASES.get(SSIK_SEEDED)
+    if case is None:
+        return None
+    try:
+        bench = case.setup(Context(quick=ctx.quick, seed=ctx.seed))
+    except (Skip, ImportError, AttributeError):
+        return None
+    for a in list(bench.args)[:20]:  # warm
+        bench.fn(*a)
+    return bench
+
+
+def _write_json(path: str, doc: dict) -> None:
+    """``doc`` as JSON at ``path``, atomically (a temporary file beside it, then renamed)."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2)
+        os.replace(tmp, target)
+    except BaseException:
+        os.unlink(tmp)
+        raise
