@@ -88,3 +88,26 @@ def test_registered_case_is_timed_and_evaluated():
         del benchmarks.CASES["probe: append"]
     assert res.n_calls == 4 and calls == [1, 1, 2, 1, 2]
     assert res.median_item == res.median / 2 and res.evaluation == {"success_rate": 1.0}
+
+
+def test_reference_alternates_in_blocks_and_sets_the_ratio():
+    """A case run with a reference calls it in blocks of REFERENCE_BLOCK after each block
+    of its own calls; the row's ratio is then the reference's in-loop median over the
+    case's median (not the reference's own row)."""
+    from benchmarks import REFERENCE_BLOCK, Case, Result
+    from benchmarks.runner import SSIK_SEEDED, _ratios
+
+    log: list[str] = []
+    case = Case(
+        "probe", "ours", lambda ctx: Bench(lambda: log.append("c"), [()]), 2 * REFERENCE_BLOCK, 1
+    )
+    ref = Bench(lambda: log.append("r"), [()])
+    res = run_case(case, Context(quick=False, seed=0), warmup=0, reference=ref)
+    assert "".join(log) == ("c" * REFERENCE_BLOCK + "r" * REFERENCE_BLOCK) * 2
+    assert res.n_calls == 2 * REFERENCE_BLOCK and math.isfinite(res.ref_median)
+    assert res.as_dict()["ssik_seeded_in_loop_median_s"] == res.ref_median
+    res.median, res.ref_median = 2.0, 0.5
+    own = Result(SSIK_SEEDED, "peer", median=1.0)
+    assert _ratios([own, res])["probe"]["speedup_vs_ssik_seeded"] == 0.25
+    res.ref_median = math.nan  # no reference in the loop: ssik's own row
+    assert _ratios([own, res])["probe"]["speedup_vs_ssik_seeded"] == 0.5
