@@ -313,6 +313,35 @@ def test_compiled_preview_check_equals_the_numpy_reference():
         assert np.array_equal(viable_first(qg, valid, step_lim, q_last, first_lim), ref)
 
 
+def test_compiled_preview_trigger_equals_the_numpy_reference(monkeypatch):
+    """The preview check's trigger (some reachable preview pose with |q2| or |q6| below
+    PREVIEW_WATCH at the current arm angle): the compiled loop against the batched
+    numpy IK, on poses near the wrist singularity, far from it, and unreachable."""
+    pytest.importorskip("numba")
+    import elbowroom._kernels as kernels
+    from elbowroom.control import preview
+
+    rng = np.random.default_rng(5)
+    geom = ROBOT.geometry
+    cases = []
+    for _ in range(60):
+        q = rng.uniform(ROBOT.lower, ROBOT.upper)
+        q[5] = rng.choice([rng.uniform(-0.5, 0.5), rng.uniform(0.6, 2.0)])
+        flanges = ROBOT.fk(q + rng.normal(0.0, 0.05, (4, 7)))
+        if rng.random() < 0.2:
+            flanges[rng.integers(0, 4), :3, 3] = [3.0, 0.0, 0.5]  # beyond reach
+        cases.append((np.ascontiguousarray(flanges), float(rng.uniform(-3.0, 3.0))))
+    far = ROBOT.fk(np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (2, 1)))
+    far[:, :3, 3] = [3.0, 0.0, 0.5]
+    cases.append((far, 0.0))  # nothing reachable: no trigger
+    compiled = [preview._near_singularity(geom, f, a, 2) for f, a in cases]
+    for name in ("fastdp", "fastik"):  # the numpy IK (ik_vectorized) and numpy's min
+        monkeypatch.setitem(kernels._LOADED, name, (None, ImportError("no numba")))
+    reference = [preview._near_singularity(geom, f, a, 2) for f, a in cases]
+    assert compiled == reference
+    assert any(compiled) and not all(compiled) and not compiled[-1]
+
+
 #: The best-margin search tries BEST_MARGIN_GRID angles 2.5 deg apart: between two of
 #: them the margin of an element 0.3 m from the axis changes by at most ~13 mm.
 BEST_MARGIN_GRID_SLACK = 0.015

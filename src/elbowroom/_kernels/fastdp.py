@@ -126,6 +126,21 @@ def viable_first(qg, valid, step_lim, q_last, first_lim):  # pragma: no cover - 
 
 
 @_jit
+def preview_near(geom, flanges, alpha, config, watch):  # pragma: no cover - compiled
+    """The preview check's trigger (``control.preview.viable_arm_angle``): True if at
+    some reachable pose of ``flanges`` (n, 4, 4) the IK at ``alpha`` has
+    ``|q2| < watch`` or ``|q6| < watch`` (the elbow's current arm angle near a shoulder
+    or wrist singularity over the preview); False if none is reachable."""
+    q = np.empty(7)
+    for h in range(flanges.shape[0]):
+        if ik_into(geom, flanges[h], alpha, config, q) == UNREACHABLE:
+            continue
+        if abs(q[1]) < watch or abs(q[5]) < watch:
+            return True
+    return False
+
+
+@_jit
 def _plain_excess(q, last, limit):
     """``SpeedGuard.limit``'s ``excess`` of ``q`` (7,): the largest ``|q - last| / limit``;
     -1.0 where a joint differs by more than pi or is not finite (the caller's general

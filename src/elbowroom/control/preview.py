@@ -86,9 +86,7 @@ def viable_arm_angle(robot, config, dt, q_last, flange, ahead, alpha_prev, alpha
     """
     pts, spacing = ahead
     geom, cfg = robot.geometry, config
-    q_here, st = _grid_ik(geom, pts, np.full(1, alpha_prev), cfg)
-    ok = st[:, 0] != _k.IKStatus.UNREACHABLE
-    if not ok.any() or np.min(np.abs(q_here[ok, 0][:, [1, 5]])) >= PREVIEW_WATCH:
+    if not _near_singularity(geom, pts, alpha_prev, cfg):
         return None
     alphas = alpha_prev + np.linspace(-PREVIEW_WIDTH, PREVIEW_WIDTH, PREVIEW_GRID)
     poses = np.concatenate([np.asarray(flange, dtype=float)[None], pts])
@@ -107,6 +105,21 @@ def viable_arm_angle(robot, config, dt, q_last, flange, ahead, alpha_prev, alpha
     if cand[j] and here[j] <= 0.5 * (alphas[1] - alphas[0]):
         return None
     return float(alphas[i])
+
+
+def _near_singularity(geom, flanges, alpha, config) -> bool:
+    """True if the IK at ``alpha`` of some reachable pose of ``flanges`` (n, 4, 4) has
+    ``|q2|`` or ``|q6|`` below PREVIEW_WATCH (one compiled loop,
+    ``fastdp.preview_near``, when numba is there)."""
+    from .._kernels import load
+
+    kern = load("fastdp")
+    if kern is not None:
+        flat = np.require(flanges, np.float64, ("C", "W"))
+        return bool(kern.preview_near(geom, flat, float(alpha), int(config), PREVIEW_WATCH))
+    q_here, st = _grid_ik(geom, flanges, np.full(1, alpha), config)
+    ok = st[:, 0] != _k.IKStatus.UNREACHABLE
+    return bool(ok.any() and np.min(np.abs(q_here[ok, 0][:, [1, 5]])) < PREVIEW_WATCH)
 
 
 def _grid_ik(geom, flanges, alphas, config):
