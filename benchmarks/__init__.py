@@ -229,6 +229,12 @@ def run_case(
                 ref_times.append(clock() - t0)
         if not ctx.quick and (i & 63) == 63 and time.perf_counter() > deadline and n >= 30:
             break
+    if reference is not None and not ref_times:  # fewer calls than a block: one after
+        for j in range(REFERENCE_BLOCK):
+            b = ref_args[j % len(ref_args)]
+            t0 = clock()
+            ref_fn(*b)
+            ref_times.append(clock() - t0)
     if ref_times:
         res.ref_median = float(np.median(ref_times)) * 1e-9
     t = times[:n] * 1e-9

@@ -106,6 +106,12 @@ def test_reference_alternates_in_blocks_and_sets_the_ratio():
     assert "".join(log) == ("c" * REFERENCE_BLOCK + "r" * REFERENCE_BLOCK) * 2
     assert res.n_calls == 2 * REFERENCE_BLOCK and math.isfinite(res.ref_median)
     assert res.as_dict()["ssik_seeded_in_loop_median_s"] == res.ref_median
+    log.clear()  # fewer calls than a block: one block of the reference after them
+    short = Case("short", "ours", lambda ctx: Bench(lambda: log.append("c"), [()]), 3, 1)
+    assert math.isfinite(
+        run_case(short, Context(quick=False, seed=0), warmup=0, reference=ref).ref_median
+    )
+    assert "".join(log) == "ccc" + "r" * REFERENCE_BLOCK
     res.median, res.ref_median = 2.0, 0.5
     own = Result(SSIK_SEEDED, "peer", median=1.0)
     assert _ratios([own, res])["probe"]["speedup_vs_ssik_seeded"] == 0.25
