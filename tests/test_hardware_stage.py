@@ -896,3 +896,41 @@ def test_accel_guard_scan_compiled_equals_the_batch_ik():
         assert np.array_equal(ok, ok_ref)
         mixed += 0 < ok.sum() < len(ok)
     assert mixed >= 3
+
+
+# ------------------------------------------------------- the avoider's own command stream
+
+
+def test_follow_own_equals_follow_cubic_bitwise():
+    """``_follow_own`` (the lists of the three commands before reused by identity) gives
+    follow_cubic's positions and ``ok`` bit for bit on a stream of fresh arrays that
+    jumps, leaves the position limits (the target clipped in place by the step: the
+    reused lists must keep the unclipped commands), and restarts after a reset; a
+    stream whose history is not the previous call's arguments is converted anew."""
+    rng = np.random.default_rng(21)
+    dt = 0.06
+    own, plain = HardwareStage(ROBOT, dt, True), HardwareStage(ROBOT, dt, True)
+    cmds = [np.zeros(7) for _ in range(4)]
+    for stage in (own, plain):
+        stage.reset(np.zeros(7))
+    for i in range(400):
+        nxt = cmds[-1] + rng.normal(0.0, 0.03, 7)
+        if i % 37 == 5:
+            nxt = nxt + 0.8 * rng.choice([-1.0, 1.0], 7)  # a jump
+        if i % 53 == 7:
+            nxt = ROBOT.upper + 0.2  # beyond every position limit: clipped
+        cmds.append(np.array(nxt))
+        args = (cmds[-1], cmds[-2], cmds[-3], cmds[-4])
+        if i == 200:
+            for stage in (own, plain):
+                stage.reset(np.clip(cmds[-2], ROBOT.lower, ROBOT.upper))
+        q1, ok1 = own._follow_own(*args)
+        q2, ok2 = plain.follow_cubic(*args)
+        assert np.array_equal(q1, q2) and ok1 == ok2, i
+    copies = [c.copy() for c in cmds[-4:]]  # new objects: the lists are made again
+    last = copies[3] + 0.01
+    q1, ok1 = own._follow_own(last, copies[3], copies[2], copies[1])
+    q2, ok2 = plain.follow_cubic(cmds[-1] + 0.01, cmds[-1], cmds[-2], cmds[-3])
+    assert np.array_equal(q1, q2) and ok1 == ok2
+    with pytest.raises(InputError, match="q_target"):  # the history matches, the target not finite
+        own._follow_own(np.full(7, np.nan), last, copies[3], copies[2])

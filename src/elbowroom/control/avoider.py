@@ -622,8 +622,9 @@ class Avoider:
             # passes through the commands to 1e-8 rad; with the first-order velocity alone
             # it lags up to 0.14 rad, with the second-order pair up to 0.38 rad.
             # (follow_cubic: step_cubic's differences in plain floats, bitwise equal, and
-            # only the positions of its StageResult.)
-            q, ok = stage.follow_cubic(target, last, last2, last3)
+            # only the positions of its StageResult; _follow_own reuses the lists of the
+            # three commands before, which are this avoider's own unchanged copies.)
+            q, ok = stage._follow_own(target, last, last2, last3)  # (its own copies)
             if not ok:
                 flags.append("hardware_fallback")
             return q

@@ -166,6 +166,8 @@ class HardwareStage:
         self._lower, self._upper, self._lo_t, self._hi_t = lim.lower, lim.upper, lim.lo_t, lim.hi_t
         self._vmax, self._amax, self._jmax = lim.vmax, lim.amax, lim.jmax
         self._target_bounds, self._state_bounds = lim.target_bounds, lim.state_bounds
+        # The first test of the target's clipping per joint (_cubic_checked).
+        self._plain_bounds = tuple(b[1:5] for b in lim.target_bounds)
         self._certified, self._inside, self._clip_joint = lim.certified, lim.inside, lim.clip_joint
         self._inv_dt = 1.0 / self.dt
         self._otg = rk.Ruckig(7, self.dt)
@@ -196,6 +198,9 @@ class HardwareStage:
         self._tv_set: object = None
         self._ta_set: object = None
         self._cubic_v, self._cubic_a = 1.0 / (6.0 * self.dt), 1.0 / (self.dt * self.dt)
+        # _follow_own's last arguments and their lists: (q_target, q_last, q_last2, their
+        # three lists), or None.
+        self._own: tuple | None = None
 
     # ------------------------------------------------------------------ state
     @property
@@ -235,6 +240,7 @@ class HardwareStage:
         qd = np.zeros(7) if qd is None else _vector(qd, "qd")
         qdd = np.zeros(7) if qdd is None else _vector(qdd, "qdd")
         state = self._limits.check_state(q, qd, qdd)
+        self._own = None
         self._origin = [state] * 7
         self._joint_t = [0.0] * 7
         self._state = state
@@ -323,6 +329,36 @@ class HardwareStage:
         adv = self._advance(*self._cubic(q_target, q_last, q_last2, q_last3))
         return np.array(adv[0]), adv[5]
 
+    def _follow_own(self, q_target, q_last, q_last2, q_last3) -> tuple[np.ndarray, bool]:
+        """:meth:`follow_cubic` for a caller that never changes the arrays it passes
+        (``Avoider._execute``: its own copies of the commands): where ``q_last``,
+        ``q_last2``, ``q_last3`` are the very objects passed as ``q_target``, ``q_last``,
+        ``q_last2`` the cycle before, their lists (already checked finite) are reused
+        and only the new target is converted; the same step, bitwise."""
+        prev = self._own
+        a = q_target
+        if (
+            prev is not None
+            and q_last is prev[0] and q_last2 is prev[1] and q_last3 is prev[2]
+            and type(a) is np.ndarray and a.dtype is _F64 and a.shape == (7,)
+        ):  # fmt: skip
+            tq = a.tolist()
+            total = sum(tq)
+            if total - total == 0.0:
+                q1, q2, q3 = prev[3], prev[4], prev[5]
+                self._own = (a, q_last, q_last2, tq, q1, q2)
+                tv, ta, plain = self._cubic_checked(tq, q1, q2, q3)
+                # (a copy: _advance clips the target in place; tq is the next step's q1)
+                adv = self._advance(list(tq), tv, ta, plain)
+                return np.array(adv[0]), adv[5]
+        tq, q1, q2, q3 = self._targets(
+            (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"), (q_last3, "q_last3")
+        )
+        self._own = (q_target, q_last, q_last2, tq, q1, q2)
+        tv, ta, plain = self._cubic_checked(tq, q1, q2, q3)
+        adv = self._advance(list(tq), tv, ta, plain)
+        return np.array(adv[0]), adv[5]
+
     def _targets(self, *named) -> list:
         """The shared preamble of the steps: the stage has a state, and every
         ``(value, name)`` is 7 finite floats (as lists, in order)."""
@@ -351,6 +387,11 @@ class HardwareStage:
             tq, q1, q2, q3 = self._targets(
                 (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
             )
+        return self._cubic_lists(tq, q1, q2, q3)
+
+    def _cubic_lists(self, tq, q1, q2, q3) -> tuple[list, list, list]:
+        """The target (the list ``tq``, which :meth:`_advance` may change) and the cubic's
+        velocity and acceleration from four lists of 7 finite floats."""
         cv, ca = self._cubic_v, self._cubic_a
         tv: list = []
         ta: list = []
@@ -360,6 +401,26 @@ class HardwareStage:
             put_a((2.0 * x - 5.0 * y + 4.0 * z - w) * ca)
         return tq, tv, ta
 
+    def _cubic_checked(self, tq, q1, q2, q3) -> tuple[list, list, bool]:
+        """:meth:`_cubic_lists`'s velocity and acceleration, and in the same pass whether
+        every joint passes :meth:`_advance`'s first target test (velocity, acceleration
+        and position within the fast-path bounds: the clipping leaves such a target as it
+        is, so _advance may skip that loop)."""
+        cv, ca = self._cubic_v, self._cubic_a
+        tv: list = []
+        ta: list = []
+        put_v, put_a = tv.append, ta.append
+        plain = True
+        for (vf, ar, vl, vh), x, y, z, w in zip(self._plain_bounds, tq, q1, q2, q3,
+                                                strict=True):  # fmt: skip
+            v = (11.0 * x - 18.0 * y + 9.0 * z - 2.0 * w) * cv
+            a = (2.0 * x - 5.0 * y + 4.0 * z - w) * ca
+            put_v(v)
+            put_a(a)
+            if plain and not (-vf <= v <= vf and -ar <= a <= ar and vl <= x <= vh):
+                plain = False
+        return tv, ta, plain
+
     def _result(self, q1, v1, a1, a0, flags, accepted, result) -> StageResult:
         """The :class:`StageResult` of :meth:`_advance`'s state."""
         inv_dt = self._inv_dt
@@ -367,12 +428,15 @@ class HardwareStage:
         arr = np.fromiter(q1 + v1 + a1 + jerk, float, 28)  # one array: cheaper than four
         return _stage_result(arr[:7], arr[7:14], arr[14:21], arr[21:], flags, accepted, result)
 
-    def _advance(self, tq: list, tv: list | None, ta: list | None) -> tuple:
+    def _advance(self, tq: list, tv: list | None, ta: list | None, plain: bool = False) -> tuple:
         """:meth:`step` from validated lists of 7 floats (modified in place): the new
         state's lists ``(q, qd, qdd)``, the previous ``qdd``, the flags (int), ``ok`` and
-        Ruckig's result code."""
+        Ruckig's result code. ``plain``: every joint of the target is known to pass the
+        clipping's first test (:meth:`_cubic_checked`), which is then skipped."""
         flags = 0
-        if tv is None:
+        if plain:
+            pass
+        elif tv is None:
             tv = ta = _ZERO7
             lo_t, hi_t = self._lo_t, self._hi_t
             for j in range(7):
