@@ -934,3 +934,19 @@ def test_follow_own_equals_follow_cubic_bitwise():
     assert np.array_equal(q1, q2) and ok1 == ok2
     with pytest.raises(InputError, match="q_target"):  # the history matches, the target not finite
         own._follow_own(np.full(7, np.nan), last, copies[3], copies[2])
+
+
+def test_avoider_feeds_the_stage_its_own_history():
+    """Inside ``Avoider.step`` the stage converts only the new command: after the first
+    cubic step, no step goes through the validating conversion of all four commands."""
+    from elbowroom import Avoider, paper_experiment
+
+    sc = paper_experiment(n_samples=60)
+    av = Avoider(sc.robot, sc.dt, sc.pole, sc.safety, "paper", preferred=sc.preferred,
+                 config=sc.config)  # fmt: skip
+    calls = []
+    real = av._stage._targets
+    av._stage._targets = lambda *named: calls.append(len(named)) or real(*named)
+    for i in range(60):
+        av.step(sc.poses[i], sc.obstacles[i])
+    assert calls.count(4) == 1  # the first cubic step only

@@ -624,7 +624,7 @@ class Avoider:
             # (follow_cubic: step_cubic's differences in plain floats, bitwise equal, and
             # only the positions of its StageResult; _follow_own reuses the lists of the
             # three commands before, which are this avoider's own unchanged copies.)
-            q, ok = stage._follow_own(target, last, last2, last3)  # (its own copies)
+            q, ok = stage._follow_own(self._last_target, last, last2, last3)  # own copies
             if not ok:
                 flags.append("hardware_fallback")
             return q
