@@ -211,8 +211,6 @@ def run_case(
     clock = time.perf_counter_ns
     times = np.empty(repeat)
     ref_times: list[int] = []
-    if reference is not None:
-        ref_fn, ref_args = reference.fn, list(reference.args)
     deadline = time.perf_counter() + max_seconds
     n = 0
     for i in range(repeat):
@@ -222,19 +220,11 @@ def run_case(
         times[i] = clock() - t0
         n += 1
         if reference is not None and i % REFERENCE_BLOCK == REFERENCE_BLOCK - 1:
-            for j in range(REFERENCE_BLOCK):
-                b = ref_args[(len(ref_times) + j) % len(ref_args)]
-                t0 = clock()
-                ref_fn(*b)
-                ref_times.append(clock() - t0)
+            _reference_block(reference, ref_times)
         if not ctx.quick and (i & 63) == 63 and time.perf_counter() > deadline and n >= 30:
             break
     if reference is not None and not ref_times:  # fewer calls than a block: one after
-        for j in range(REFERENCE_BLOCK):
-            b = ref_args[j % len(ref_args)]
-            t0 = clock()
-            ref_fn(*b)
-            ref_times.append(clock() - t0)
+        _reference_block(reference, ref_times)
     if ref_times:
         res.ref_median = float(np.median(ref_times)) * 1e-9
     t = times[:n] * 1e-9
@@ -246,6 +236,17 @@ def run_case(
     if bench.evaluate is not None:
         res.evaluation = dict(bench.evaluate())
     return res
+
+
+def _reference_block(reference: Bench, times: list[int]) -> None:
+    """REFERENCE_BLOCK timed calls of ``reference`` (its arguments cycled on from where
+    ``times`` left them), appended to ``times`` (ns)."""
+    fn, args, clock = reference.fn, reference.args, time.perf_counter_ns
+    for j in range(REFERENCE_BLOCK):
+        a = args[(len(times) + j) % len(args)]
+        t0 = clock()
+        fn(*a)
+        times.append(clock() - t0)
 
 
 def timed(fn, args, repeat: int, warm: int = 200) -> tuple[float, float]:

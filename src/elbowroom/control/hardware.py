@@ -336,26 +336,16 @@ class HardwareStage:
         ``q_last2`` the cycle before, their lists (already checked finite) are reused
         and only the new target is converted; the same step, bitwise."""
         prev = self._own
-        a = q_target
-        if (
-            prev is not None
-            and q_last is prev[0] and q_last2 is prev[1] and q_last3 is prev[2]
-            and type(a) is np.ndarray and a.dtype is _F64 and a.shape == (7,)
-        ):  # fmt: skip
-            tq = a.tolist()
-            total = sum(tq)
-            if total - total == 0.0:
-                q1, q2, q3 = prev[3], prev[4], prev[5]
-                self._own = (a, q_last, q_last2, tq, q1, q2)
-                tv, ta, plain = self._cubic_checked(tq, q1, q2, q3)
-                # (a copy: _advance clips the target in place; tq is the next step's q1)
-                adv = self._advance(list(tq), tv, ta, plain)
-                return np.array(adv[0]), adv[5]
-        tq, q1, q2, q3 = self._targets(
-            (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"), (q_last3, "q_last3")
-        )
+        if prev is not None and q_last is prev[0] and q_last2 is prev[1] and q_last3 is prev[2]:
+            tq, (q1, q2, q3) = _floats7(q_target, "q_target"), prev[3:]
+        else:
+            tq, q1, q2, q3 = self._targets(
+                (q_target, "q_target"), (q_last, "q_last"), (q_last2, "q_last2"),
+                (q_last3, "q_last3"),
+            )  # fmt: skip
         self._own = (q_target, q_last, q_last2, tq, q1, q2)
         tv, ta, plain = self._cubic_checked(tq, q1, q2, q3)
+        # (a copy: _advance clips the target in place, and tq is the next step's q_last)
         adv = self._advance(list(tq), tv, ta, plain)
         return np.array(adv[0]), adv[5]
 
@@ -366,8 +356,9 @@ class HardwareStage:
             raise InputError("state: the stage has no state yet; call reset(q) first")
         return [_floats7(value, name) for value, name in named]
 
-    def _cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[list, list, list]:
-        """The validated target and the cubic's velocity and acceleration (step_cubic)."""
+    def _cubic(self, q_target, q_last, q_last2, q_last3) -> tuple[list, list, list, bool]:
+        """The validated target, the cubic's velocity and acceleration (step_cubic) and
+        :meth:`_cubic_checked`'s ``plain``: :meth:`_advance`'s arguments."""
         a, b, c, d = q_target, q_last, q_last2, q_last3
         if (
             self._state is not None
@@ -387,22 +378,12 @@ class HardwareStage:
             tq, q1, q2, q3 = self._targets(
                 (a, "q_target"), (b, "q_last"), (c, "q_last2"), (d, "q_last3")
             )
-        return self._cubic_lists(tq, q1, q2, q3)
-
-    def _cubic_lists(self, tq, q1, q2, q3) -> tuple[list, list, list]:
-        """The target (the list ``tq``, which :meth:`_advance` may change) and the cubic's
-        velocity and acceleration from four lists of 7 finite floats."""
-        cv, ca = self._cubic_v, self._cubic_a
-        tv: list = []
-        ta: list = []
-        put_v, put_a = tv.append, ta.append
-        for x, y, z, w in zip(tq, q1, q2, q3, strict=True):
-            put_v((11.0 * x - 18.0 * y + 9.0 * z - 2.0 * w) * cv)
-            put_a((2.0 * x - 5.0 * y + 4.0 * z - w) * ca)
-        return tq, tv, ta
+        tv, ta, plain = self._cubic_checked(tq, q1, q2, q3)
+        return tq, tv, ta, plain
 
     def _cubic_checked(self, tq, q1, q2, q3) -> tuple[list, list, bool]:
-        """:meth:`_cubic_lists`'s velocity and acceleration, and in the same pass whether
+        """The cubic's velocity and acceleration at the target from four lists of 7 finite
+        floats (:meth:`step_cubic`'s differences), and in the same pass whether
         every joint passes :meth:`_advance`'s first target test (velocity, acceleration
         and position within the fast-path bounds: the clipping leaves such a target as it
         is, so _advance may skip that loop)."""

@@ -92,22 +92,25 @@ def _run(twin, robot) -> None:
             pose = poses[(i + n // 2) % n]  # a jump: the speed guard limits it
         elif i == n - 2:
             pose = far
-        try:
-            twin.step(pose, obst, preview=poses[i + 1 : i + 8])
-        except ElbowroomError:
-            pass
+        _step(twin, pose, obst, poses[i + 1 : i + 8])
     # A person's forearm closing on the elbow at a steady element count: the exact
     # method's foresight fills its predictor's window and scores its candidates, so
-    # the interpreter has run (and specialized) that path too before the first step.
+    # that path has run too before the first step.
     twin.reset()
     for i in range(STEADY_STEPS):
         k = i % n
         s = 0.3 - 0.25 * i / STEADY_STEPS
         obst = np.stack([np.stack([elbow[k] + s * side[k], wrist[k] + (s + 0.05) * side[k]])])
-        try:
-            twin.step(poses[k], obst, preview=poses[k + 1 : k + 8])
-        except ElbowroomError:
-            pass
+        _step(twin, poses[k], obst, poses[k + 1 : k + 8])
+
+
+def _step(twin, pose, obst, preview) -> None:
+    """One step of the synthetic run; its errors (an unreachable pose with ``strict``)
+    are part of the run."""
+    try:
+        twin.step(pose, obst, preview=preview)
+    except ElbowroomError:
+        pass
 
 
 def warm_up(avoider) -> float:
@@ -124,6 +127,10 @@ def warm_up(avoider) -> float:
     t0 = time.perf_counter()
     robot = avoider.robot
     settings = avoider.settings
+    if avoider.method == "exact":  # once, before the passes (they leave the caches warm)
+        from .foresight import warm_foresight
+
+        warm_foresight()
     for _ in range(WARMUP_PASSES):
         twin = Avoider.__new__(Avoider)
         twin.robot = robot
@@ -131,8 +138,4 @@ def warm_up(avoider) -> float:
         twin._fast = avoider._fast
         twin.reset()
         _run(twin, robot)
-        if avoider.method == "exact":
-            from .foresight import warm_foresight
-
-            warm_foresight()
     return time.perf_counter() - t0
